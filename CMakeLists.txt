@@ -1,0 +1,68 @@
+cmake_minimum_required(VERSION 3.16)
+project(eadreg VERSION 0.1.0 LANGUAGES CXX)
+
+# Options default ON only when eadreg is the top-level project, so that a
+# consumer using add_subdirectory() builds nothing it did not ask for.
+if(CMAKE_CURRENT_SOURCE_DIR STREQUAL CMAKE_SOURCE_DIR)
+  set(EADREG_TOP_LEVEL ON)
+else()
+  set(EADREG_TOP_LEVEL OFF)
+endif()
+option(EADREG_BUILD_TESTS "Build the Catch2 tests" ${EADREG_TOP_LEVEL})
+option(EADREG_BUILD_EXAMPLES "Build the examples and the eadreg CLI" ${EADREG_TOP_LEVEL})
+option(EADREG_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${EADREG_TOP_LEVEL})
+option(EADREG_WERROR "Treat warnings as errors in eadreg's own targets" OFF)
+
+# Release by default for our own builds only; a consumer's build type is theirs.
+if(EADREG_TOP_LEVEL AND NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(nanoflann REQUIRED)
+
+add_library(eadreg INTERFACE)
+add_library(eadreg::eadreg ALIAS eadreg)
+target_compile_features(eadreg INTERFACE cxx_std_17)
+target_include_directories(eadreg INTERFACE
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(eadreg INTERFACE Eigen3::Eigen nanoflann::nanoflann)
+
+install(DIRECTORY include/eadreg DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS eadreg EXPORT eadregTargets)
+install(EXPORT eadregTargets NAMESPACE eadreg::
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/eadreg/cmake)
+configure_package_config_file(cmake/eadregConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/eadregConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_DATADIR}/eadreg/cmake)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/eadregConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/eadregConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/eadregConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/eadreg/cmake)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/models)
+  install(DIRECTORY models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/eadreg FILES_MATCHING PATTERN "*.eadw")
+endif()
+
+# Warnings for our own targets only (never added to the INTERFACE target).
+set(EADREG_WARNINGS -Wall -Wextra -Wpedantic)
+if(EADREG_WERROR)
+  list(APPEND EADREG_WARNINGS -Werror)
+endif()
+set(EADREG_PYTHON /usr/bin/python3 CACHE FILEPATH "Python with numpy, torch, open3d and sklearn (Debian's)")
+
+if(EADREG_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(EADREG_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+  add_subdirectory(tools)
+endif()
+if(EADREG_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

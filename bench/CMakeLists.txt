@@ -1,0 +1,9 @@
+# One Google Benchmark program per bench/bench_*.cpp.
+find_package(benchmark REQUIRED)
+file(GLOB EADREG_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(source ${EADREG_BENCH_SOURCES})
+  get_filename_component(name ${source} NAME_WE)
+  add_executable(${name} ${source})
+  target_link_libraries(${name} PRIVATE eadreg::eadreg benchmark::benchmark)
+  target_compile_options(${name} PRIVATE ${EADREG_WARNINGS})
+endforeach()

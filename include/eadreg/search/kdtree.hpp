@@ -1,0 +1,86 @@
+#pragma once
+// 3D kNN and radius search over a 3xN float cloud, backed by nanoflann.
+#include <algorithm>
+#include <cstdint>
+#include <memory>
+#include <utility>
+#include <vector>
+
+#include <nanoflann.hpp>
+
+#include "eadreg/core/types.hpp"
+#include "eadreg/core/validate.hpp"
+
+namespace eadreg {
+
+/// k-d tree over a 3xN cloud. It keeps its own copy of the points, so it can
+/// outlive the matrix it was built from. Queries are const and thread-safe.
+class KdTree3f {
+ public:
+  explicit KdTree3f(Points3f points, std::size_t leaf_size = 16)
+      : adaptor_(std::make_unique<Adaptor>(Adaptor{std::move(points)})) {
+    require_finite_cloud(adaptor_->points, 1, "KdTree3f");
+    // The index keeps a reference to the adaptor; both live on the heap so
+    // that moving the tree does not leave the index dangling.
+    index_ = std::make_unique<Index>(3, *adaptor_, nanoflann::KDTreeSingleIndexAdaptorParams(leaf_size));
+    index_->buildIndex();
+  }
+
+  const Points3f& points() const { return adaptor_->points; }
+  Eigen::Index size() const { return adaptor_->points.cols(); }
+
+  /// k nearest neighbours of `query`, nearest first. Fewer than k are
+  /// returned only when the tree holds fewer than k points.
+  std::size_t knn(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
+                  float* squared_distances) const {
+    return index_->knnSearch(query.data(), k, indices, squared_distances);
+  }
+
+  /// Index of the nearest point and its squared distance.
+  std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query) const {
+    std::uint32_t index = 0;
+    float squared_distance = 0.0f;
+    index_->knnSearch(query.data(), 1, &index, &squared_distance);
+    return {index, squared_distance};
+  }
+
+  /// kNN for every column of `queries`: k x M index and squared-distance
+  /// matrices (column j answers query j). Requires k <= size().
+  void knn_batch(const Points3f& queries, std::size_t k, Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic>& indices,
+                 Eigen::MatrixXf& squared_distances) const {
+    if (k == 0 || static_cast<Eigen::Index>(k) > size()) {
+      throw invalid_argument("KdTree3f::knn_batch: k=" + std::to_string(k) + " must be in [1, " +
+                             std::to_string(size()) + "]");
+    }
+    const auto kk = static_cast<Eigen::Index>(k);
+    indices.resize(kk, queries.cols());
+    squared_distances.resize(kk, queries.cols());
+    for (Eigen::Index j = 0; j < queries.cols(); ++j) {
+      index_->knnSearch(queries.col(j).data(), k, indices.col(j).data(), squared_distances.col(j).data());
+    }
+  }
+
+  /// All points within `radius` (not squared) of `query`, nearest first.
+  std::vector<std::pair<std::uint32_t, float>> radius(const Eigen::Vector3f& query, float radius) const {
+    std::vector<std::pair<std::uint32_t, float>> found;
+    index_->radiusSearch(query.data(), radius * radius, found, nanoflann::SearchParams(32, 0.0f, true));
+    return found;
+  }
+
+ private:
+  struct Adaptor {
+    Points3f points;
+    std::size_t kdtree_get_point_count() const { return static_cast<std::size_t>(points.cols()); }
+    float kdtree_get_pt(std::size_t i, std::size_t dim) const {
+      return points(static_cast<Eigen::Index>(dim), static_cast<Eigen::Index>(i));
+    }
+    template <class Box>
+    bool kdtree_get_bbox(Box&) const { return false; }
+  };
+  using Index = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, Adaptor>, Adaptor, 3,
+                                                    std::uint32_t>;
+  std::unique_ptr<Adaptor> adaptor_;
+  std::unique_ptr<Index> index_;
+};
+
+}  // namespace eadreg

@@ -1,0 +1,19 @@
+# Every tests/test_*.cpp goes into one Catch2 executable per C++ standard
+# (17 and 20), so that the headers are proven in both.
+find_package(Catch2 2 REQUIRED)
+include(Catch)
+
+file(GLOB EADREG_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+
+foreach(std 17 20)
+  set(target eadreg_tests_cxx${std})
+  add_executable(${target} test_main.cpp ${EADREG_TEST_SOURCES})
+  set_target_properties(${target} PROPERTIES CXX_STANDARD ${std} CXX_STANDARD_REQUIRED ON CXX_EXTENSIONS OFF)
+  target_link_libraries(${target} PRIVATE eadreg::eadreg Catch2::Catch2)
+  target_compile_options(${target} PRIVATE ${EADREG_WARNINGS})
+  target_compile_definitions(${target} PRIVATE
+    EADREG_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    EADREG_PYTHON="${EADREG_PYTHON}"
+    EADREG_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+  catch_discover_tests(${target} TEST_PREFIX "cxx${std}: " PROPERTIES TIMEOUT 600)
+endforeach()

@@ -1,0 +1,6 @@
+cmake_minimum_required(VERSION 3.16)
+project(eadreg_consumer_add_subdirectory LANGUAGES CXX)
+set(EADREG_SOURCE_DIR "" CACHE PATH "eadreg source tree")
+add_subdirectory(${EADREG_SOURCE_DIR} eadreg)
+add_executable(consumer ../consumer.cpp)
+target_link_libraries(consumer PRIVATE eadreg::eadreg)

@@ -1,0 +1,5 @@
+cmake_minimum_required(VERSION 3.16)
+project(eadreg_consumer_find_package LANGUAGES CXX)
+find_package(eadreg 0.1 REQUIRED)
+add_executable(consumer ../consumer.cpp)
+target_link_libraries(consumer PRIVATE eadreg::eadreg)
