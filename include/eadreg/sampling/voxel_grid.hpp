@@ -1,0 +1,144 @@
+#pragma once
+// Voxel-grid downsampling (preprocessing, default voxel 0.3 m as HRegNet).
+//
+// A point p falls in the voxel floor(p / voxel_size) (per axis, computed in
+// double), so the grid is aligned with the frame's origin whatever the
+// cloud's extent. Voxels are numbered relative to the cloud's lowest voxel,
+// which keeps large coordinates (UTM, ~1e6 m) exact; a cloud may span at most
+// 2^21 voxels per axis (629 km at 0.3 m), otherwise invalid_argument.
+//
+// Modes:
+//   first    - keep, per voxel, the input point with the lowest index (the
+//              first in input order). Like HRegNet, the result is a subset of
+//              the input points.
+//   centroid - the mean of the voxel's points (summed in double).
+// Output voxels are in order of first appearance in the input, so the result
+// is deterministic and independent of hashing.
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "eadreg/core/error.hpp"
+#include "eadreg/core/point_traits.hpp"
+#include "eadreg/core/types.hpp"
+#include "eadreg/core/validate.hpp"
+
+namespace eadreg {
+
+/// Which point represents a voxel.
+enum class VoxelMode { first, centroid };
+
+/// Parameters of voxel_grid().
+struct VoxelGridParams {
+  double voxel_size = 0.3;  // metres, > 0
+  VoxelMode mode = VoxelMode::first;
+};
+
+/// Output of voxel_grid(): one entry per occupied voxel, in order of first
+/// appearance in the input.
+struct VoxelGridResult {
+  Points3f points;                           // 3 x V: kept point (first) or centroid
+  std::vector<std::uint32_t> first_indices;  // input index of each voxel's first point
+  std::vector<std::uint32_t> counts;         // input points in each voxel
+};
+
+/// Largest number of voxels a cloud may span along one axis (21 bits each
+/// are packed into one 64-bit key).
+inline constexpr std::int64_t kVoxelGridMaxVoxelsPerAxis = std::int64_t{1} << 21;
+
+/// Downsamples a 3xN cloud on a voxel grid. Throws invalid_argument on an
+/// empty cloud, NaN/Inf coordinates, a voxel size that is not finite and > 0,
+/// or a cloud too large for the voxel size (see the header comment).
+inline VoxelGridResult voxel_grid(const Points3f& points, const VoxelGridParams& params = {}) {
+  const double voxel = params.voxel_size;
+  if (!std::isfinite(voxel) || !(voxel > 0.0)) {
+    throw invalid_argument("voxel_grid: voxel_size must be finite and > 0, found " + std::to_string(voxel));
+  }
+  if (params.mode != VoxelMode::first && params.mode != VoxelMode::centroid) {
+    throw invalid_argument("voxel_grid: unknown VoxelMode");
+  }
+  require_finite_cloud(points, 1, "voxel_grid");
+  if (points.cols() > static_cast<Eigen::Index>(std::numeric_limits<std::uint32_t>::max())) {
+    throw invalid_argument("voxel_grid: at most 2^32-1 points are supported, found " + std::to_string(points.cols()));
+  }
+
+  // Lowest voxel index per axis and the span in voxels; floor is monotonic,
+  // so the extreme voxels are those of the extreme coordinates.
+  const Eigen::Vector3f lo = points.rowwise().minCoeff();
+  const Eigen::Vector3f hi = points.rowwise().maxCoeff();
+  std::int64_t base[3];
+  static const char* const axis_name[3] = {"x", "y", "z"};
+  for (int a = 0; a < 3; ++a) {
+    const double lo_voxel = std::floor(static_cast<double>(lo(a)) / voxel);
+    const double hi_voxel = std::floor(static_cast<double>(hi(a)) / voxel);
+    // 2^62 leaves headroom for the subtraction below in int64.
+    constexpr double kIndexLimit = 4.611686018427387904e18;
+    if (std::abs(lo_voxel) >= kIndexLimit || std::abs(hi_voxel) >= kIndexLimit) {
+      throw invalid_argument(std::string("voxel_grid: coordinate / voxel_size out of the 64-bit index range along ") +
+                             axis_name[a] + " (voxel_size " + std::to_string(voxel) + ")");
+    }
+    base[a] = static_cast<std::int64_t>(lo_voxel);
+    const std::int64_t span = static_cast<std::int64_t>(hi_voxel) - base[a] + 1;
+    if (span > kVoxelGridMaxVoxelsPerAxis) {
+      throw invalid_argument(std::string("voxel_grid: the cloud spans ") + std::to_string(span) + " voxels along " +
+                             axis_name[a] + " (extent " + std::to_string(static_cast<double>(hi(a)) - lo(a)) +
+                             " m at voxel_size " + std::to_string(voxel) + " m); at most " +
+                             std::to_string(kVoxelGridMaxVoxelsPerAxis) + " are supported");
+    }
+  }
+
+  // Hashing the packed key and numbering voxels as they first appear beats
+  // sorting the keys by ~4x on a KITTI scan (bench/README.md).
+  const auto n = static_cast<std::size_t>(points.cols());
+  std::unordered_map<std::uint64_t, std::uint32_t> voxel_of_key;
+  voxel_of_key.reserve(n / 2 + 1);
+  VoxelGridResult result;
+  std::vector<Eigen::Vector3d> sums;
+  const bool centroid = params.mode == VoxelMode::centroid;
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto col = static_cast<Eigen::Index>(i);
+    std::uint64_t key = 0;
+    for (int a = 0; a < 3; ++a) {
+      const auto index = static_cast<std::int64_t>(std::floor(static_cast<double>(points(a, col)) / voxel)) - base[a];
+      key |= static_cast<std::uint64_t>(index) << (21 * a);
+    }
+    const auto inserted = voxel_of_key.try_emplace(key, static_cast<std::uint32_t>(result.first_indices.size()));
+    const std::uint32_t v = inserted.first->second;
+    if (inserted.second) {
+      result.first_indices.push_back(static_cast<std::uint32_t>(i));
+      result.counts.push_back(0);
+      if (centroid) sums.emplace_back(Eigen::Vector3d::Zero());
+    }
+    ++result.counts[v];
+    if (centroid) sums[v] += points.col(col).cast<double>();
+  }
+
+  const auto voxels = static_cast<Eigen::Index>(result.first_indices.size());
+  result.points.resize(3, voxels);
+  for (Eigen::Index v = 0; v < voxels; ++v) {
+    const auto vi = static_cast<std::size_t>(v);
+    if (centroid) {
+      result.points.col(v) = (sums[vi] / static_cast<double>(result.counts[vi])).cast<float>();
+    } else {
+      result.points.col(v) = points.col(static_cast<Eigen::Index>(result.first_indices[vi]));
+    }
+  }
+  return result;
+}
+
+/// voxel_grid() for any cloud type with cloud_traits (converted to float once).
+template <typename Cloud>
+VoxelGridResult voxel_grid(const Cloud& cloud, const VoxelGridParams& params = {}) {
+  return voxel_grid(to_points3f(cloud), params);
+}
+
+/// Just the downsampled points.
+template <typename Cloud>
+Points3f voxel_downsample(const Cloud& cloud, double voxel_size = 0.3, VoxelMode mode = VoxelMode::first) {
+  return voxel_grid(cloud, VoxelGridParams{voxel_size, mode}).points;
+}
+
+}  // namespace eadreg
