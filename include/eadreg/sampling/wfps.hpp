@@ -1,0 +1,264 @@
+#pragma once
+// Weighted farthest-point sampling (WFPS), the detector of HRegNet that
+// EADReg's §3.1 uses to pick superpoints.
+//
+// Semantics (HRegNet's, DESIGN.md §2): every point has an uncertainty σ ≥ 0
+// and a weight w = 1/(σ + 1e-5) divided by the mean weight. The first pick is
+// point 0 of the input (the preprocess stage orders it randomly). Each point
+// keeps d_i = min over picks p of w_i·‖x_i − x_p‖²; the next pick is the point
+// with the largest d_i (lowest index on ties). With equal σ this is plain FPS.
+//
+// A picked point is never picked again. Duplicates of a picked point have
+// d_i = 0, so they come only after every distinct position is taken; when all
+// remaining d_i are 0 the lowest unpicked index is taken, so the loop always
+// ends after `count` picks. Asking for more picks than points throws: eadreg
+// never pads silently (the preprocess stage pads by repetition, on purpose).
+//
+// Weight policies say where σ comes from (docs/detector.md):
+//   UniformWeights            plain FPS;
+//   GeometricSaliencyWeights  σ = floor + planarity of the kNN neighbourhood;
+//   GivenWeights              σ supplied by the caller (the hook for a learned
+//                             uncertainty).
+// A policy is any type with `Eigen::VectorXf sigma(const Points3f&) const`.
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include "eadreg/core/error.hpp"
+#include "eadreg/core/types.hpp"
+#include "eadreg/core/validate.hpp"
+#include "eadreg/features/normals.hpp"
+#include "eadreg/search/kdtree.hpp"
+
+namespace eadreg {
+
+/// Plain FPS: every point has the same σ, so every weight is exactly 1.
+struct UniformWeights {
+  static constexpr bool is_uniform = true;
+  Eigen::VectorXf sigma(const Points3f& points) const { return Eigen::VectorXf::Zero(points.cols()); }
+};
+
+/// σ given by the caller, one per point of the cloud that is sampled (for a
+/// learned uncertainty, or any external score). σ must be finite and ≥ 0.
+struct GivenWeights {
+  Eigen::VectorXf sigma_per_point;
+  Eigen::VectorXf sigma(const Points3f& points) const {
+    if (sigma_per_point.size() != points.cols()) {
+      throw invalid_argument("GivenWeights: " + std::to_string(sigma_per_point.size()) + " sigma values for " +
+                             std::to_string(points.cols()) + " points");
+    }
+    return sigma_per_point;
+  }
+};
+
+/// Geometric saliency: σ_i = floor + planarity_i, where planarity
+/// (λ1 − λ0)/λ2 ∈ [0, 1] comes from the ascending covariance eigenvalues of
+/// the `neighbours` nearest points. Flat ground and walls get σ ≈ floor + 1,
+/// poles, edges, corners and clutter σ ≈ floor, so WFPS favours them; the
+/// floor bounds the weight ratio to (1 + floor)/floor (5 by default) so that
+/// coverage of the scene is kept. Points whose neighbours coincide count as
+/// planar (least salient). Builds its own k-d tree: O(N log N + N·k).
+struct GeometricSaliencyWeights {
+  std::size_t neighbours = 16;
+  float floor = 0.25f;
+  int threads = 1;
+
+  Eigen::VectorXf sigma(const Points3f& points) const {
+    if (neighbours < 3) {
+      throw invalid_argument("GeometricSaliencyWeights: neighbours must be >= 3, found " + std::to_string(neighbours));
+    }
+    if (!(floor > 0.0f) || !std::isfinite(floor)) {
+      throw invalid_argument("GeometricSaliencyWeights: floor must be finite and > 0");
+    }
+    if (threads < 1) throw invalid_argument("GeometricSaliencyWeights: threads must be >= 1");
+    const KdTree3f tree(points);
+    const std::size_t k = std::min<std::size_t>(neighbours, static_cast<std::size_t>(points.cols()));
+    Eigen::VectorXf sigma(points.cols());
+#ifdef _OPENMP
+#pragma omp parallel num_threads(threads)
+#endif
+    {
+      std::vector<std::uint32_t> idx(k);
+      std::vector<float> d2(k);
+#ifdef _OPENMP
+#pragma omp for schedule(static)
+#endif
+      for (Eigen::Index i = 0; i < points.cols(); ++i) {
+        const Eigen::Vector3f q = points.col(i);
+        const std::size_t n = tree.knn(q, k, idx.data(), d2.data());
+        const LocalShape shape = local_shape(points, idx.data(), n, q);
+        const Eigen::Vector3f& l = shape.eigenvalues;
+        const float planarity = l(2) > 0.0f ? (l(1) - l(0)) / l(2) : 1.0f;
+        sigma(i) = floor + std::clamp(planarity, 0.0f, 1.0f);
+      }
+    }
+    return sigma;
+  }
+};
+
+namespace detail {
+template <typename P, typename = void>
+struct is_uniform_policy : std::false_type {};
+template <typename P>
+struct is_uniform_policy<P, std::void_t<decltype(P::is_uniform)>> : std::bool_constant<P::is_uniform> {};
+}  // namespace detail
+
+/// HRegNet's weights: w = 1/(σ + 1e-5), divided by their mean.
+inline Eigen::VectorXf wfps_weights_from_sigma(const Eigen::VectorXf& sigma) {
+  if (sigma.size() == 0) throw invalid_argument("wfps_weights_from_sigma: no sigma values");
+  for (Eigen::Index i = 0; i < sigma.size(); ++i) {
+    if (!std::isfinite(sigma(i)) || sigma(i) < 0.0f) {
+      throw invalid_argument("wfps_weights_from_sigma: sigma " + std::to_string(i) + " must be finite and >= 0, found " +
+                             std::to_string(sigma(i)));
+    }
+  }
+  Eigen::VectorXf w = (sigma.array() + 1e-5f).inverse().matrix();
+  return w / w.mean();
+}
+
+namespace detail {
+
+// d_i = min(d_i, w_i·‖x_i − last‖²) over one block; returns the block's
+// largest d_i as its bit pattern. Non-negative floats order like their bits
+// read as int32 (and -1, the "picked" mark, reads negative), and an int max
+// vectorises without -ffast-math, where a float max does not.
+template <bool Weighted, std::size_t B>
+inline std::int32_t update_block(float* __restrict d, const float* __restrict x, const float* __restrict y,
+                                 const float* __restrict z, const float* __restrict w, float lx, float ly, float lz) {
+  std::int32_t best = std::numeric_limits<std::int32_t>::min();
+  for (std::size_t i = 0; i < B; ++i) {
+    const float dx = x[i] - lx, dy = y[i] - ly, dz = z[i] - lz;
+    float candidate = dx * dx + dy * dy + dz * dz;
+    if constexpr (Weighted) candidate *= w[i];
+    const float updated = candidate < d[i] ? candidate : d[i];
+    d[i] = updated;
+    std::int32_t bits;
+    std::memcpy(&bits, &updated, sizeof bits);
+    best = bits > best ? bits : best;
+  }
+  return best;
+}
+
+// The O(N·M) core on SoA arrays padded to whole blocks. Per block it keeps
+// the largest d_i, so finding the next pick costs N/B + B instead of N. The
+// inner loop has a fixed trip count and no branches so that it vectorises.
+template <bool Weighted>
+inline std::vector<std::uint32_t> farthest_point_core(const Points3f& points, const float* weights,
+                                                      std::size_t count) {
+  constexpr std::size_t B = 128;
+  const std::size_t n = static_cast<std::size_t>(points.cols());
+  const std::size_t blocks = (n + B - 1) / B;
+  const std::size_t padded = blocks * B;
+  // Padding entries look like already picked points (d = -1): never chosen.
+  std::vector<float> x(padded, 0.0f), y(padded, 0.0f), z(padded, 0.0f), w(Weighted ? padded : 0, 0.0f);
+  std::vector<float> dist(padded, -1.0f);
+  std::vector<std::int32_t> block_max(blocks, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    x[i] = points(0, static_cast<Eigen::Index>(i));
+    y[i] = points(1, static_cast<Eigen::Index>(i));
+    z[i] = points(2, static_cast<Eigen::Index>(i));
+    if constexpr (Weighted) w[i] = weights[i];
+    dist[i] = std::numeric_limits<float>::max();
+  }
+  std::vector<std::uint32_t> picks;
+  picks.reserve(count);
+  std::size_t last = 0;  // HRegNet: the first pick is point 0
+  for (std::size_t m = 0; m < count; ++m) {
+    picks.push_back(static_cast<std::uint32_t>(last));
+    dist[last] = -1.0f;  // min(-1, d >= 0) keeps it below every unpicked point
+    if (m + 1 == count) break;
+    const float lx = x[last], ly = y[last], lz = z[last];
+    for (std::size_t b = 0; b < blocks; ++b) {
+      const std::size_t o = b * B;
+      block_max[b] = update_block<Weighted, B>(dist.data() + o, x.data() + o, y.data() + o, z.data() + o,
+                                               Weighted ? w.data() + o : nullptr, lx, ly, lz);
+    }
+    std::size_t best_block = 0;
+    for (std::size_t b = 1; b < blocks; ++b) {
+      if (block_max[b] > block_max[best_block]) best_block = b;
+    }
+    float best;
+    std::memcpy(&best, &block_max[best_block], sizeof best);
+    const float* d = dist.data() + best_block * B;
+    std::size_t i = 0;
+    while (d[i] != best) ++i;  // first index holding the maximum: lowest index on ties
+    last = best_block * B + i;
+  }
+  return picks;
+}
+
+}  // namespace detail
+
+/// WFPS with final weights w (already normalised; nullptr = all 1, plain
+/// FPS). Returns `count` distinct indices into `points`, first = 0.
+inline std::vector<std::uint32_t> weighted_farthest_point_sampling(const Points3f& points, const Eigen::VectorXf* weights,
+                                                                   std::size_t count) {
+  require_finite_cloud(points, 1, "weighted_farthest_point_sampling");
+  if (count == 0) throw invalid_argument("weighted_farthest_point_sampling: count must be >= 1");
+  if (count > static_cast<std::size_t>(points.cols())) {
+    throw invalid_argument("weighted_farthest_point_sampling: asked for " + std::to_string(count) + " picks from " +
+                           std::to_string(points.cols()) +
+                           " points; eadreg does not pad (pad the cloud first, or ask for fewer)");
+  }
+  if (points.cols() > static_cast<Eigen::Index>(std::numeric_limits<std::uint32_t>::max())) {
+    throw invalid_argument("weighted_farthest_point_sampling: more than 2^32-1 points");
+  }
+  if (weights == nullptr) return detail::farthest_point_core<false>(points, nullptr, count);
+  if (weights->size() != points.cols()) {
+    throw invalid_argument("weighted_farthest_point_sampling: " + std::to_string(weights->size()) + " weights for " +
+                           std::to_string(points.cols()) + " points");
+  }
+  for (Eigen::Index i = 0; i < weights->size(); ++i) {
+    if (!std::isfinite((*weights)(i)) || !((*weights)(i) > 0.0f)) {
+      throw invalid_argument("weighted_farthest_point_sampling: weight " + std::to_string(i) +
+                             " must be finite and > 0, found " + std::to_string((*weights)(i)));
+    }
+  }
+  return detail::farthest_point_core<true>(points, weights->data(), count);
+}
+
+/// The detector as a policy-based stage: `Wfps<GeometricSaliencyWeights>{}`
+/// or `Wfps<GivenWeights>{{sigma}}`.
+template <class WeightPolicy = UniformWeights>
+struct Wfps {
+  WeightPolicy weights{};
+
+  static constexpr bool uniform = detail::is_uniform_policy<WeightPolicy>::value;
+
+  /// σ of every point, from the policy (zeros for UniformWeights).
+  Eigen::VectorXf sigma(const Points3f& points) const { return weights.sigma(points); }
+
+  /// `count` indices into `points`, in pick order.
+  std::vector<std::uint32_t> operator()(const Points3f& points, std::size_t count) const {
+    require_finite_cloud(points, 1, "Wfps");
+    if constexpr (uniform) {
+      return weighted_farthest_point_sampling(points, nullptr, count);
+    } else {
+      return sample_with_sigma(points, sigma(points), count);
+    }
+  }
+
+  /// Same, with σ already known for `points` (the nested superpoint levels
+  /// reuse the dense σ at the picked indices).
+  std::vector<std::uint32_t> sample_with_sigma(const Points3f& points, const Eigen::VectorXf& sigma_per_point,
+                                               std::size_t count) const {
+    if constexpr (uniform) {
+      return weighted_farthest_point_sampling(points, nullptr, count);
+    } else {
+      if (sigma_per_point.size() != points.cols()) {
+        throw invalid_argument("Wfps: " + std::to_string(sigma_per_point.size()) + " sigma values for " +
+                               std::to_string(points.cols()) + " points");
+      }
+      const Eigen::VectorXf w = wfps_weights_from_sigma(sigma_per_point);
+      return weighted_farthest_point_sampling(points, &w, count);
+    }
+  }
+};
+
+}  // namespace eadreg
