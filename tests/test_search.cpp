@@ -1,0 +1,205 @@
+// k-d tree (search/kdtree.hpp) and descriptor kNN (search/feature_knn.hpp)
+// against brute force. Results are compared by distance, not by index,
+// because equidistant neighbours may come in either order.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <random>
+#include <set>
+#include <vector>
+
+#include <eadreg/search/feature_knn.hpp>
+#include <eadreg/search/kdtree.hpp>
+
+namespace {
+eadreg::Points3f random_cloud(Eigen::Index n, float half_extent, std::mt19937_64& rng) {
+  std::uniform_real_distribution<float> u(-half_extent, half_extent);
+  eadreg::Points3f p(3, n);
+  for (Eigen::Index i = 0; i < n; ++i) p.col(i) = Eigen::Vector3f(u(rng), u(rng), u(rng));
+  return p;
+}
+
+// Squared distances from `query` to every column, computed directly in double.
+template <typename Matrix, typename Vector>
+std::vector<double> brute_distances(const Matrix& references, const Vector& query) {
+  std::vector<double> d(static_cast<std::size_t>(references.cols()));
+  for (Eigen::Index j = 0; j < references.cols(); ++j) {
+    d[static_cast<std::size_t>(j)] = (references.col(j).template cast<double>() - query.template cast<double>()).squaredNorm();
+  }
+  return d;
+}
+
+// The k returned neighbours are the k nearest: their true distances, in the
+// order returned, equal the k smallest brute-force distances, and the
+// reported distances agree with the true ones.
+void check_knn(const std::vector<double>& truth, const std::uint32_t* indices, const float* reported, std::size_t k,
+               double tolerance) {
+  std::vector<double> sorted = truth;
+  std::sort(sorted.begin(), sorted.end());
+  std::set<std::uint32_t> distinct;
+  for (std::size_t r = 0; r < k; ++r) {
+    REQUIRE(indices[r] < truth.size());
+    distinct.insert(indices[r]);
+    const double actual = truth[indices[r]];
+    REQUIRE(actual == Approx(sorted[r]).margin(tolerance));
+    REQUIRE(static_cast<double>(reported[r]) == Approx(actual).margin(tolerance));
+  }
+  REQUIRE(distinct.size() == k);
+}
+}  // namespace
+
+TEST_CASE("KdTree3f kNN matches brute force", "[search][kdtree]") {
+  std::mt19937_64 rng(21);
+  const eadreg::Points3f cloud = random_cloud(3000, 20.0f, rng);
+  const eadreg::Points3f queries = random_cloud(200, 25.0f, rng);
+  const eadreg::KdTree3f tree(cloud);
+  REQUIRE(tree.size() == 3000);
+  for (std::size_t k : {1u, 5u, 16u}) {
+    Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic> indices;
+    Eigen::MatrixXf distances;
+    tree.knn_batch(queries, k, indices, distances);
+    REQUIRE(indices.rows() == static_cast<Eigen::Index>(k));
+    REQUIRE(indices.cols() == queries.cols());
+    for (Eigen::Index j = 0; j < queries.cols(); ++j) {
+      const auto truth = brute_distances(cloud, Eigen::Vector3f(queries.col(j)));
+      check_knn(truth, indices.col(j).data(), distances.col(j).data(), k, 1e-3);
+      // The single-query call agrees with the batch.
+      std::vector<std::uint32_t> single_indices(k);
+      std::vector<float> single_distances(k);
+      REQUIRE(tree.knn(queries.col(j), k, single_indices.data(), single_distances.data()) == k);
+      for (std::size_t r = 0; r < k; ++r) REQUIRE(single_distances[r] == distances(static_cast<Eigen::Index>(r), j));
+    }
+  }
+  const auto nearest = tree.nearest(cloud.col(17));
+  CHECK(nearest.first == 17);
+  CHECK(nearest.second == 0.0f);
+}
+
+TEST_CASE("KdTree3f handles duplicate points (ties) and small trees", "[search][kdtree]") {
+  std::mt19937_64 rng(22);
+  // Every point four times: neighbours tie in groups of four.
+  const eadreg::Points3f base = random_cloud(100, 5.0f, rng);
+  const eadreg::Points3f cloud = base.replicate(1, 4);
+  const eadreg::KdTree3f tree(cloud, 4);
+  const eadreg::Points3f queries = random_cloud(50, 5.0f, rng);
+  Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic> indices;
+  Eigen::MatrixXf distances;
+  tree.knn_batch(queries, 10, indices, distances);
+  for (Eigen::Index j = 0; j < queries.cols(); ++j) {
+    check_knn(brute_distances(cloud, Eigen::Vector3f(queries.col(j))), indices.col(j).data(), distances.col(j).data(),
+              10, 1e-4);
+  }
+  // Asking a single-point tree for more neighbours than it has returns one.
+  const eadreg::KdTree3f one(base.leftCols(1));
+  std::uint32_t index[3];
+  float distance[3];
+  CHECK(one.knn(Eigen::Vector3f(1, 1, 1), 3, index, distance) == 1);
+  CHECK(index[0] == 0);
+}
+
+TEST_CASE("KdTree3f survives a move", "[search][kdtree]") {
+  std::mt19937_64 rng(23);
+  const eadreg::Points3f cloud = random_cloud(500, 5.0f, rng);
+  eadreg::KdTree3f original(cloud);
+  const eadreg::KdTree3f moved(std::move(original));
+  const auto found = moved.nearest(cloud.col(123));
+  CHECK(found.first == 123);
+}
+
+TEST_CASE("KdTree3f radius search matches brute force", "[search][kdtree]") {
+  std::mt19937_64 rng(24);
+  const eadreg::Points3f cloud = random_cloud(3000, 10.0f, rng);
+  const eadreg::KdTree3f tree(cloud);
+  const eadreg::Points3f queries = random_cloud(100, 10.0f, rng);
+  for (float radius : {0.5f, 1.5f, 4.0f}) {
+    for (Eigen::Index j = 0; j < queries.cols(); ++j) {
+      const auto truth = brute_distances(cloud, Eigen::Vector3f(queries.col(j)));
+      const auto found = tree.radius(queries.col(j), radius);
+      const double r2 = static_cast<double>(radius) * radius;
+      std::set<std::uint32_t> found_set;
+      for (std::size_t m = 0; m < found.size(); ++m) {
+        found_set.insert(found[m].first);
+        REQUIRE(truth[found[m].first] <= r2 * (1.0 + 1e-5));
+        REQUIRE(static_cast<double>(found[m].second) == Approx(truth[found[m].first]).margin(1e-4));
+        if (m > 0) REQUIRE(found[m].second >= found[m - 1].second);  // nearest first
+      }
+      REQUIRE(found_set.size() == found.size());
+      // Everything clearly inside is found (points within rounding of the
+      // sphere may go either way).
+      for (std::size_t i = 0; i < truth.size(); ++i) {
+        if (truth[i] < r2 * (1.0 - 1e-5)) REQUIRE(found_set.count(static_cast<std::uint32_t>(i)) == 1);
+      }
+    }
+  }
+}
+
+TEST_CASE("KdTree3f rejects bad input", "[search][kdtree][errors]") {
+  CHECK_THROWS_AS(eadreg::KdTree3f(eadreg::Points3f(3, 0)), eadreg::invalid_argument);
+  std::mt19937_64 rng(25);
+  eadreg::Points3f cloud = random_cloud(20, 1.0f, rng);
+  eadreg::Points3f nan_cloud = cloud;
+  nan_cloud(0, 5) = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_AS(eadreg::KdTree3f(nan_cloud), eadreg::invalid_argument);
+  const eadreg::KdTree3f tree(cloud);
+  Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic> indices;
+  Eigen::MatrixXf distances;
+  CHECK_THROWS_AS(tree.knn_batch(cloud, 0, indices, distances), eadreg::invalid_argument);
+  CHECK_THROWS_AS(tree.knn_batch(cloud, 21, indices, distances), eadreg::invalid_argument);
+}
+
+TEST_CASE("feature_knn matches brute force in descriptor space", "[search][feature_knn]") {
+  std::mt19937_64 rng(26);
+  std::normal_distribution<float> gaussian(0.0f, 1.0f);
+  const Eigen::Index dim = 33;
+  eadreg::Descriptors references(dim, 300), queries(dim, 80);
+  for (Eigen::Index i = 0; i < references.size(); ++i) references(i) = gaussian(rng);
+  for (Eigen::Index i = 0; i < queries.size(); ++i) queries(i) = gaussian(rng);
+  for (std::size_t k : {1u, 8u, 300u}) {
+    const auto result = eadreg::feature_knn(queries, references, k);
+    REQUIRE(result.indices.rows() == static_cast<Eigen::Index>(k));
+    REQUIRE(result.indices.cols() == queries.cols());
+    for (Eigen::Index j = 0; j < queries.cols(); ++j) {
+      const auto truth = brute_distances(references, Eigen::VectorXf(queries.col(j)));
+      // The matrix-product form loses ~1e-6 of ‖q‖² + ‖r‖² (≈ 66 here).
+      check_knn(truth, result.indices.col(j).data(), result.squared_distances.col(j).data(), k, 1e-3);
+    }
+  }
+  const Eigen::MatrixXf d2 = eadreg::pairwise_squared_distances(queries, references);
+  REQUIRE(d2.rows() == 80);
+  REQUIRE(d2.cols() == 300);
+  CHECK(d2(3, 7) == Approx((queries.col(3) - references.col(7)).squaredNorm()).margin(1e-3));
+}
+
+TEST_CASE("feature_knn breaks exact ties by the lower index", "[search][feature_knn]") {
+  eadreg::Descriptors references(2, 4);
+  references << 1, 0, 1, 5,  //
+      0, 1, 0, 5;
+  eadreg::Descriptors query(2, 1);
+  query << 1, 0;
+  const auto result = eadreg::feature_knn(query, references, 3);
+  CHECK(result.indices(0, 0) == 0);  // columns 0 and 2 are identical
+  CHECK(result.indices(1, 0) == 2);
+  CHECK(result.indices(2, 0) == 1);
+  CHECK(result.squared_distances(0, 0) == 0.0f);
+  CHECK(result.squared_distances(2, 0) == Approx(2.0f));
+}
+
+TEST_CASE("feature_knn rejects bad input", "[search][feature_knn][errors]") {
+  const eadreg::Descriptors references = eadreg::Descriptors::Ones(4, 10);
+  const eadreg::Descriptors queries = eadreg::Descriptors::Zero(4, 3);
+  CHECK_THROWS_AS(eadreg::feature_knn(queries, references, 0), eadreg::invalid_argument);
+  CHECK_THROWS_AS(eadreg::feature_knn(queries, references, 11), eadreg::invalid_argument);
+  CHECK_THROWS_AS(eadreg::feature_knn(eadreg::Descriptors::Zero(5, 3), references, 2), eadreg::invalid_argument);
+  CHECK_THROWS_AS(eadreg::feature_knn(queries, eadreg::Descriptors(4, 0), 1), eadreg::invalid_argument);
+  eadreg::Descriptors nan_queries = queries;
+  nan_queries(2, 1) = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_AS(eadreg::feature_knn(nan_queries, references, 2), eadreg::invalid_argument);
+  eadreg::Descriptors inf_references = references;
+  inf_references(0, 0) = std::numeric_limits<float>::infinity();
+  CHECK_THROWS_AS(eadreg::feature_knn(queries, inf_references, 2), eadreg::invalid_argument);
+  CHECK_THROWS_AS(eadreg::pairwise_squared_distances(eadreg::Descriptors::Zero(5, 3), references),
+                  eadreg::invalid_argument);
+}
