@@ -1,0 +1,360 @@
+// Tests of normals, geometric uncertainty and FPFH (features/), including the
+// comparison with Open3D's compute_fpfh_feature through tests/python/fpfh_open3d.py.
+#include <catch2/catch.hpp>
+
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <limits>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <eadreg/features/fpfh.hpp>
+#include <eadreg/features/normals.hpp>
+#include <eadreg/features/uncertainty.hpp>
+#include <eadreg/sampling/wfps.hpp>
+
+namespace {
+
+// A cloud with varied local geometry: a wavy surface, a sphere cap, a box
+// corner and some clutter, so that FPFH bins are well spread.
+eadreg::Points3f mixed_cloud(std::uint64_t seed, int per_part = 300) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::vector<Eigen::Vector3f> pts;
+  for (int i = 0; i < per_part; ++i) {  // wavy surface
+    const float x = 2.0f * u(rng), y = 2.0f * u(rng);
+    pts.emplace_back(x, y, -1.5f + 0.3f * std::sin(2.0f * x) * std::cos(1.5f * y));
+  }
+  for (int i = 0; i < per_part; ++i) {  // sphere cap of radius 1 around (4, 0, 0)
+    Eigen::Vector3f d(u(rng), u(rng), u(rng));
+    if (d.norm() < 1e-3f) d = Eigen::Vector3f::UnitX();
+    pts.push_back(Eigen::Vector3f(4.0f, 0.0f, 0.0f) + d.normalized());
+  }
+  for (int i = 0; i < per_part; ++i) {  // three faces of a box corner at (0.5, 4, -0.7)
+    const float a = 0.5f * (u(rng) + 1.0f) * 1.5f, b = 0.5f * (u(rng) + 1.0f) * 1.5f;
+    const int face = i % 3;
+    Eigen::Vector3f p = face == 0 ? Eigen::Vector3f(a, b, 0) : face == 1 ? Eigen::Vector3f(a, 0, b) : Eigen::Vector3f(0, a, b);
+    pts.push_back(p + Eigen::Vector3f(0.5f, 4.0f, -0.7f));  // no face plane through the sensor
+  }
+  for (int i = 0; i < per_part / 3; ++i) pts.emplace_back(-4.0f + 0.6f * u(rng), 0.6f * u(rng), 0.6f * u(rng));  // clutter
+  eadreg::Points3f out(3, static_cast<Eigen::Index>(pts.size()));
+  for (std::size_t i = 0; i < pts.size(); ++i) out.col(static_cast<Eigen::Index>(i)) = pts[i];
+  return out;
+}
+
+std::string temp_path(const std::string& stem) {
+  std::random_device rd;
+  std::ostringstream name;
+  name << "eadreg_" << stem << "_" << std::hex << rd() << rd() << ".txt";
+  return (std::filesystem::temp_directory_path() / name.str()).string();
+}
+
+// Runs Open3D on the same points and normals. Returns false (after a WARN)
+// when open3d cannot be imported; any other failure fails the test.
+bool open3d_fpfh(const eadreg::Points3f& points, const eadreg::Points3f& normals, float radius, int max_nn,
+                 Eigen::MatrixXd& fpfh) {
+  const std::string in = temp_path("fpfh_in"), out = temp_path("fpfh_out");
+  {
+    std::ofstream f(in);
+    f << std::setprecision(9) << radius << " " << max_nn << "\n";
+    for (Eigen::Index i = 0; i < points.cols(); ++i) {
+      f << points(0, i) << " " << points(1, i) << " " << points(2, i) << " " << normals(0, i) << " " << normals(1, i) << " "
+        << normals(2, i) << "\n";
+    }
+  }
+  const std::string command = std::string(EADREG_PYTHON) + " " + EADREG_SOURCE_DIR + "/tests/python/fpfh_open3d.py " + in +
+                              " " + out;
+  const int status = std::system(command.c_str());
+  std::filesystem::remove(in);
+  const int code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  if (code == 3) {
+    WARN("open3d cannot be imported by " EADREG_PYTHON "; skipping the Open3D FPFH comparison");
+    return false;
+  }
+  REQUIRE(code == 0);
+  std::ifstream f(out);
+  fpfh.resize(33, points.cols());
+  for (Eigen::Index i = 0; i < points.cols(); ++i)
+    for (int b = 0; b < 33; ++b) REQUIRE(static_cast<bool>(f >> fpfh(b, i)));
+  std::filesystem::remove(out);
+  return true;
+}
+
+Eigen::Vector3f sub_histogram_sums(const Eigen::VectorXf& d) {
+  return {d.segment(0, 11).sum(), d.segment(11, 11).sum(), d.segment(22, 11).sum()};
+}
+
+}  // namespace
+
+TEST_CASE("normals by PCA are correct and face the sensor", "[features][normals]") {
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<float> u(-3.0f, 3.0f);
+  // Plane z = 5 + 0.5 x above the sensor: the normal faces down, towards the origin.
+  eadreg::Points3f plane(3, 500);
+  for (Eigen::Index i = 0; i < plane.cols(); ++i) {
+    const float x = u(rng), y = u(rng);
+    plane.col(i) = Eigen::Vector3f(x, y, 5.0f + 0.5f * x);
+  }
+  const eadreg::KdTree3f tree(plane);
+  const eadreg::Points3f n = eadreg::estimate_normals(tree);
+  const Eigen::Vector3f expected = Eigen::Vector3f(0.5f, 0.0f, -1.0f).normalized();
+  for (Eigen::Index i = 0; i < n.cols(); ++i) {
+    REQUIRE(n.col(i).norm() == Approx(1.0f).epsilon(1e-5));
+    REQUIRE(n.col(i).dot(expected) > 0.9999f);
+  }
+  // A viewpoint above the plane flips them.
+  eadreg::NormalOptions above;
+  above.viewpoint = Eigen::Vector3f(0.0f, 0.0f, 20.0f);
+  const eadreg::Points3f flipped = eadreg::estimate_normals(tree, above);
+  CHECK(flipped.col(7).dot(expected) < -0.9999f);
+
+  // Sphere of radius 10 around the sensor: normals point inwards.
+  eadreg::Points3f sphere(3, 4000);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  for (Eigen::Index i = 0; i < sphere.cols(); ++i) sphere.col(i) = 10.0f * Eigen::Vector3f(g(rng), g(rng), g(rng)).normalized();
+  const eadreg::KdTree3f sphere_tree(sphere);
+  const eadreg::Points3f sn = eadreg::estimate_normals(sphere_tree, {{1.5f, 32}, Eigen::Vector3f::Zero()});
+  for (Eigen::Index i = 0; i < sn.cols(); ++i) REQUIRE(sn.col(i).dot(-sphere.col(i).normalized()) > 0.99f);
+
+  // Normals at positions equal those of the dense points there.
+  const eadreg::Points3f at = eadreg::estimate_normals_at(tree, plane.leftCols(10));
+  CHECK(at == n.leftCols(10));
+}
+
+TEST_CASE("local shape and degenerate neighbourhoods", "[features][normals]") {
+  eadreg::Points3f line(3, 50);
+  for (Eigen::Index i = 0; i < 50; ++i) line.col(i) = Eigen::Vector3f(0.1f * static_cast<float>(i), 2.0f, 1.0f);
+  const eadreg::KdTree3f tree(line);
+  const eadreg::LocalShape shape = eadreg::local_shape_at(tree, line.col(25), {1.0f, 0});
+  CHECK(shape.neighbours == 19);  // 9 either side plus itself, strictly within 1 m
+  CHECK(shape.eigenvalues(1) < 1e-6f);
+  CHECK(shape.eigenvalues(2) > 0.05f);
+  CHECK(std::abs(shape.normal.x()) < 1e-4f);  // perpendicular to the line
+
+  // An isolated point: fewer than 3 points, the normal faces the viewpoint.
+  eadreg::Points3f lonely(3, 4);
+  lonely << 0, 0, 0, 50, 0, 0, 0, 0, 5, 0, 0, 0;
+  const eadreg::KdTree3f lonely_tree(lonely);
+  const eadreg::LocalShape alone = eadreg::local_shape_at(lonely_tree, Eigen::Vector3f(50, 0, 0), {1.0f, 0});
+  CHECK(alone.degenerate());
+  CHECK(alone.normal.isApprox(Eigen::Vector3f(-1, 0, 0)));
+  const eadreg::Points3f n = eadreg::estimate_normals(lonely_tree);
+  CHECK(n.allFinite());
+  CHECK(n.colwise().norm().minCoeff() == Approx(1.0f));
+}
+
+TEST_CASE("normals reject bad input", "[features][normals]") {
+  const eadreg::Points3f p = mixed_cloud(2, 50);
+  const eadreg::KdTree3f tree(p);
+  CHECK_THROWS_AS(eadreg::estimate_normals(tree, {{0.0f, 32}, Eigen::Vector3f::Zero()}), eadreg::invalid_argument);
+  CHECK_THROWS_AS(eadreg::estimate_normals(tree, {{-1.0f, 32}, Eigen::Vector3f::Zero()}), eadreg::invalid_argument);
+  CHECK_THROWS_AS(eadreg::estimate_normals(tree, {{std::numeric_limits<float>::quiet_NaN(), 32}, Eigen::Vector3f::Zero()}),
+                  eadreg::invalid_argument);
+  CHECK_THROWS_AS(eadreg::estimate_normals(tree, {}, 0), eadreg::invalid_argument);
+  eadreg::Points3f q = p.leftCols(3);
+  q(2, 1) = std::numeric_limits<float>::infinity();
+  CHECK_THROWS_AS(eadreg::estimate_normals_at(tree, q), eadreg::invalid_argument);
+  CHECK_THROWS_AS(eadreg::local_shape_at(tree, q.col(1), {}), eadreg::invalid_argument);
+}
+
+TEST_CASE("geometric uncertainty grows with planarity and sparsity", "[features][uncertainty]") {
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  auto plane = [&](int n, float extent) {
+    eadreg::Points3f p(3, n);
+    for (int i = 0; i < n; ++i) p.col(i) = Eigen::Vector3f(extent * (u(rng) - 0.5f), extent * (u(rng) - 0.5f), -1.7f);
+    return p;
+  };
+  eadreg::Points3f corner(3, 600);  // three orthogonal faces meeting at the origin
+  for (int i = 0; i < 600; ++i) {
+    const float a = u(rng), b = u(rng);
+    corner.col(i) = i % 3 == 0 ? Eigen::Vector3f(a, b, 0) : i % 3 == 1 ? Eigen::Vector3f(a, 0, b) : Eigen::Vector3f(0, a, b);
+  }
+  const eadreg::GeometricUncertainty unc{};
+  const eadreg::Neighbourhood nb{0.8f, 0};
+  const eadreg::Points3f dense_plane = plane(800, 2.0f);  // ~200 per m²
+  const eadreg::Points3f sparse_plane = plane(40, 2.0f);  // ~10 per m²
+  const Eigen::Vector3f at_plane(0.0f, 0.0f, -1.7f);
+  const float u_dense = unc.at(eadreg::KdTree3f(dense_plane), at_plane, nb)(0);
+  const float u_sparse = unc.at(eadreg::KdTree3f(sparse_plane), at_plane, nb)(0);
+  const float u_corner = unc.at(eadreg::KdTree3f(corner), Eigen::Vector3f(0.05f, 0.05f, 0.05f), nb)(0);
+  CHECK(u_sparse > u_dense);
+  CHECK(u_dense > u_corner);
+  CHECK(u_corner > 0.0f);
+  CHECK(u_dense == Approx(unc.floor + 1.0f).margin(0.2f));  // planar, dense: ≈ floor + 1
+
+  // Formula and its edge cases.
+  eadreg::LocalShape empty;
+  CHECK(unc(empty) == Approx(unc.maximum()));
+  eadreg::LocalShape line;
+  line.neighbours = 10;
+  line.eigenvalues = Eigen::Vector3f(0.0f, 0.0f, 1.0f);
+  CHECK(unc(line) == Approx(unc.floor + 0.5f));
+  CHECK_THROWS_AS((eadreg::GeometricUncertainty{0.0f, 10.0f}.at(eadreg::KdTree3f(corner), corner, nb)), eadreg::invalid_argument);
+  CHECK_THROWS_AS((eadreg::GeometricUncertainty{1e-3f, -1.0f}.at(eadreg::KdTree3f(corner), corner, nb)), eadreg::invalid_argument);
+  CHECK_THROWS_AS(unc.at(eadreg::KdTree3f(corner), corner, {0.0f, 0}), eadreg::invalid_argument);
+}
+
+TEST_CASE("FPFH of a plane is the analytic histogram", "[features][fpfh]") {
+  eadreg::Points3f grid(3, 400);
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<float> u(-2.0f, 2.0f);
+  for (Eigen::Index i = 0; i < grid.cols(); ++i) grid.col(i) = Eigen::Vector3f(u(rng), u(rng), -1.7f);
+  const eadreg::KdTree3f tree(grid);
+  const eadreg::Points3f normals = eadreg::Points3f::Zero(3, grid.cols()).colwise() + Eigen::Vector3f::UnitZ();
+  const eadreg::Descriptors f = eadreg::compute_fpfh(tree, normals, {{0.5f, 0}, 1, false});
+  // All pairs are coplanar with equal normals: f0 = 0, f1 = 0, f2 = 0, i.e.
+  // the middle bin of every sub-histogram: SPFH 100 there, FPFH 200.
+  for (Eigen::Index i = 0; i < f.cols(); ++i) {
+    Eigen::VectorXf expected = Eigen::VectorXf::Zero(33);
+    expected(5) = expected(16) = expected(27) = 200.0f;
+    REQUIRE((f.col(i) - expected).cwiseAbs().maxCoeff() < 1e-3f);
+  }
+}
+
+TEST_CASE("FPFH matches Open3D's compute_fpfh_feature", "[features][fpfh][open3d]") {
+  const eadreg::Points3f cloud = mixed_cloud(5);
+  const eadreg::KdTree3f tree(cloud);
+  const eadreg::Points3f normals = eadreg::estimate_normals(tree, {{0.5f, 32}, Eigen::Vector3f::Zero()});
+  for (int max_nn : {0, 24}) {
+    const float radius = 0.6f;
+    DYNAMIC_SECTION("max_nn " << max_nn) {
+      Eigen::MatrixXd reference;
+      if (!open3d_fpfh(cloud, normals, radius, max_nn, reference)) return;
+      const eadreg::Descriptors ours =
+          eadreg::compute_fpfh(tree, normals, {{radius, static_cast<std::size_t>(max_nn)}, 1, false});
+      // Absolute tolerance 1e-4 on Open3D's raw scale (sub-histograms sum to 200).
+      const double worst = (ours.cast<double>() - reference).cwiseAbs().maxCoeff();
+      INFO("largest absolute difference " << worst << " over " << ours.cols() << " points");
+      CHECK(worst < 1e-4);
+      CHECK(reference.maxCoeff() > 50.0);  // a real comparison, not of zeros
+      CHECK((reference.colwise().sum().array() > 0).count() > ours.cols() * 9 / 10);
+    }
+  }
+}
+
+TEST_CASE("FPFH at superpoints equals the FPFH of those dense points", "[features][fpfh]") {
+  const eadreg::Points3f cloud = mixed_cloud(6);
+  const eadreg::KdTree3f tree(cloud);
+  const eadreg::NormalOptions normal_options{{0.5f, 32}, Eigen::Vector3f::Zero()};
+  const eadreg::Points3f normals = eadreg::estimate_normals(tree, normal_options);
+  const eadreg::FpfhOptions options{{0.6f, 0}, 1, false};
+  const eadreg::Descriptors all = eadreg::compute_fpfh(tree, normals, options);
+
+  const auto picks = eadreg::Wfps<>{}(cloud, 64);
+  eadreg::Points3f queries(3, 64), query_normals(3, 64);
+  for (Eigen::Index j = 0; j < 64; ++j) {
+    queries.col(j) = cloud.col(picks[static_cast<std::size_t>(j)]);
+    query_normals.col(j) = normals.col(picks[static_cast<std::size_t>(j)]);
+  }
+  const eadreg::Descriptors at = eadreg::compute_fpfh(tree, normals, queries, query_normals, options);
+  for (Eigen::Index j = 0; j < 64; ++j) REQUIRE(at.col(j) == all.col(picks[static_cast<std::size_t>(j)]));
+
+  // The descriptor policy computes the same normals lazily.
+  eadreg::FpfhDescriptor policy;
+  policy.normals = normal_options;
+  policy.min_neighbours = 1;
+  policy.l2_normalize = false;
+  const eadreg::DescriptorSet raw = policy.compute(cloud, tree, queries, 0.6f);
+  REQUIRE(raw.descriptors.rows() == eadreg::FpfhDescriptor::dimension);
+  REQUIRE(raw.descriptors.cols() == 64);
+  CHECK((raw.descriptors - at).cwiseAbs().maxCoeff() == 0.0f);
+  REQUIRE(raw.uncertainty.size() == 64);
+  CHECK(raw.uncertainty.minCoeff() > 0.0f);
+
+  policy.l2_normalize = true;
+  const eadreg::DescriptorSet unit = policy.compute(cloud, tree, queries, 0.6f);
+  for (Eigen::Index j = 0; j < 64; ++j) {
+    const Eigen::Vector3f sums = sub_histogram_sums(raw.descriptors.col(j));
+    if (sums.isZero()) continue;
+    CHECK(sums.isApprox(Eigen::Vector3f::Constant(200.0f), 1e-4f));
+    CHECK(unit.descriptors.col(j).norm() == Approx(1.0f).epsilon(1e-5));
+    CHECK(unit.descriptors.col(j).isApprox(raw.descriptors.col(j).normalized(), 1e-5f));
+  }
+  CHECK(unit.uncertainty == raw.uncertainty);
+}
+
+TEST_CASE("FPFH is invariant to a rotation of the scan", "[features][fpfh]") {
+  const eadreg::Points3f cloud = mixed_cloud(7);
+  const eadreg::KdTree3f tree(cloud);
+  const eadreg::Points3f normals = eadreg::estimate_normals(tree, {{0.5f, 32}, Eigen::Vector3f::Zero()});
+  // 90° about z: (x, y, z) -> (-y, x, z), exact in float.
+  Eigen::Matrix3f R;
+  R << 0, -1, 0, 1, 0, 0, 0, 0, 1;
+  const eadreg::Points3f rotated = R * cloud;
+  const eadreg::KdTree3f rotated_tree(rotated);
+  const eadreg::FpfhOptions options{{0.6f, 0}, 1, false};
+  const eadreg::Descriptors a = eadreg::compute_fpfh(tree, normals, options);
+  const eadreg::Descriptors b = eadreg::compute_fpfh(rotated_tree, R * normals, options);
+  CHECK((a - b).cwiseAbs().maxCoeff() < 1e-3f);
+}
+
+TEST_CASE("FPFH of empty and sparse neighbourhoods is defined", "[features][fpfh]") {
+  eadreg::Points3f cloud = mixed_cloud(8, 150);
+  eadreg::Points3f with_far(3, cloud.cols() + 3);
+  with_far << cloud, Eigen::Vector3f(40, 40, 0), Eigen::Vector3f(40.2f, 40, 0), Eigen::Vector3f(40, 40.3f, 0);
+  const eadreg::KdTree3f tree(with_far);
+  eadreg::Points3f superpoints(3, 3);
+  superpoints << Eigen::Vector3f(-40, 0, 0), Eigen::Vector3f(40, 40, 0), Eigen::Vector3f(4, 0, 1);
+  eadreg::FpfhDescriptor policy;  // min_neighbours 3
+  const eadreg::DescriptorSet set = policy.compute(with_far, tree, superpoints, 0.6f);
+  CHECK(set.descriptors.col(0).isZero());  // nothing within 0.6 m
+  CHECK(set.descriptors.col(1).isZero());  // two neighbours < 3
+  CHECK(set.uncertainty(0) == Approx(policy.uncertainty.maximum()));
+  CHECK(set.uncertainty(1) == Approx(policy.uncertainty.maximum()));
+  CHECK(set.descriptors.col(2).norm() == Approx(1.0f));  // on the sphere cap
+  CHECK(set.uncertainty(2) < set.uncertainty(1));
+  CHECK(set.descriptors.allFinite());
+
+  // With min_neighbours 1 the point with two neighbours gets a histogram.
+  policy.min_neighbours = 1;
+  CHECK_FALSE(policy.compute(with_far, tree, superpoints, 0.6f).descriptors.col(1).isZero());
+}
+
+TEST_CASE("FPFH with duplicate points stays finite and normalised", "[features][fpfh]") {
+  const eadreg::Points3f base = mixed_cloud(9, 150);
+  eadreg::Points3f doubled(3, 2 * base.cols());
+  doubled << base, base;  // padding by repetition, as the preprocess stage does
+  const eadreg::KdTree3f tree(doubled);
+  const eadreg::Points3f normals = eadreg::estimate_normals(tree, {{0.5f, 32}, Eigen::Vector3f::Zero()});
+  const eadreg::Descriptors f = eadreg::compute_fpfh(tree, normals, {{0.6f, 0}, 1, false});
+  REQUIRE(f.allFinite());
+  for (Eigen::Index i = 0; i < f.cols(); ++i) {
+    const Eigen::Vector3f sums = sub_histogram_sums(f.col(i));
+    if (!sums.isZero()) REQUIRE(sums.isApprox(Eigen::Vector3f::Constant(200.0f), 1e-4f));
+  }
+  // A point and its copy have the same descriptor.
+  CHECK((f.leftCols(base.cols()) - f.rightCols(base.cols())).cwiseAbs().maxCoeff() < 1e-3f);
+}
+
+TEST_CASE("FPFH rejects bad input", "[features][fpfh]") {
+  const eadreg::Points3f cloud = mixed_cloud(10, 60);
+  const eadreg::KdTree3f tree(cloud);
+  const eadreg::Points3f normals = eadreg::estimate_normals(tree);
+  CHECK_THROWS_AS(eadreg::compute_fpfh(tree, normals, {{0.0f, 0}, 1, false}), eadreg::invalid_argument);
+  CHECK_THROWS_AS(eadreg::compute_fpfh(tree, normals, {{-0.5f, 0}, 1, false}), eadreg::invalid_argument);
+  CHECK_THROWS_AS(eadreg::compute_fpfh(tree, normals.leftCols(10)), eadreg::invalid_argument);
+  eadreg::Points3f bad_normals = normals;
+  bad_normals(0, 3) = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_AS(eadreg::compute_fpfh(tree, bad_normals), eadreg::invalid_argument);
+  eadreg::Points3f queries = cloud.leftCols(4);
+  CHECK_THROWS_AS(eadreg::compute_fpfh(tree, normals, queries, normals.leftCols(3)), eadreg::invalid_argument);
+  queries(1, 2) = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_AS(eadreg::compute_fpfh(tree, normals, queries, normals.leftCols(4)), eadreg::invalid_argument);
+
+  const eadreg::FpfhDescriptor policy;
+  CHECK_THROWS_AS(policy.compute(cloud, tree, cloud.leftCols(4), 0.0f), eadreg::invalid_argument);
+  CHECK_THROWS_AS(policy.compute(cloud, tree, cloud.leftCols(4), std::numeric_limits<float>::infinity()),
+                  eadreg::invalid_argument);
+  CHECK_THROWS_AS(policy.compute(cloud, tree, queries, 0.5f), eadreg::invalid_argument);
+  CHECK_THROWS_AS(policy.compute(cloud.leftCols(20), tree, cloud.leftCols(4), 0.5f), eadreg::invalid_argument);
+  CHECK_THROWS_AS(policy.compute(cloud, tree, eadreg::Points3f(3, 0), 0.5f), eadreg::invalid_argument);
+}
