@@ -5,17 +5,16 @@ Usage: fpfh_open3d.py INPUT OUTPUT
 INPUT is text: a first line "radius max_nn" (max_nn 0 means
 KDTreeSearchParamRadius, otherwise KDTreeSearchParamHybrid), then one line
 "x y z nx ny nz" per point. OUTPUT receives one line of 33 values per point,
-Open3D's raw FPFH of that point. Exit status 3 means open3d cannot be
-imported (the C++ test then skips with a warning).
+Open3D's raw FPFH of that point. Exit status 3 means open3d (or numpy)
+cannot be imported (the C++ test then skips with a warning).
 """
 import sys
 
-import numpy as np
-
 try:
+    import numpy as np
     import open3d as o3d
 except Exception as exc:  # any import failure means "skip", not "fail"
-    print(f"open3d unavailable: {exc}", file=sys.stderr)
+    print(f"open3d (or numpy) unavailable: {exc}", file=sys.stderr)
     sys.exit(3)
 
 
