@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <limits>
 #include <random>
 #include <string>
 #include <thread>
@@ -326,6 +327,9 @@ TEST_CASE("nn: CorrespondenceNet rejects bad input at run time", "[nn]") {
   Eigen::MatrixXf nan = Eigen::MatrixXf::Ones(4, 6);
   nan(2, 3) = std::nanf("");
   CHECK_THROWS_AS(net.forward(nan, 3), eadreg::invalid_argument);
+  Eigen::MatrixXf inf = Eigen::MatrixXf::Ones(4, 6);
+  inf(0, 5) = -std::numeric_limits<float>::infinity();
+  CHECK_THROWS_WITH(net.forward(inf, 3), Catch::Contains("NaN or Inf"));
 }
 
 TEST_CASE("nn: one loaded CorrespondenceNet is shared by threads", "[nn]") {

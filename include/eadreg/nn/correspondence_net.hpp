@@ -134,7 +134,9 @@ class CorrespondenceNet {
       throw invalid_argument(who + ": input has " + std::to_string(input.cols()) +
                              " columns, expected a positive multiple of K=" + std::to_string(k));
     }
-    if (!input.allFinite()) throw invalid_argument(who + ": input contains NaN or Inf");
+    // NaN would otherwise vanish in ReLU's max(); x * 0 is NaN exactly for
+    // NaN and Inf, and one vectorised sum finds it (cheaper than allFinite).
+    if (std::isnan((input.array() * 0.0f).sum())) throw invalid_argument(who + ": input contains NaN or Inf");
     if (!(logit_scale > 0.0f) || !std::isfinite(logit_scale)) {
       throw invalid_argument(who + ": logit scale must be finite and > 0, got " + std::to_string(logit_scale));
     }

@@ -88,7 +88,7 @@ inline constexpr std::array<ReservedKey, 15> reserved_keys{{
     {"point_count", HyperType::int64},          // points after the random subset
 }};
 
-/// The type a reserved key must have, or nullptr-equivalent false when the key is free.
+/// True and the required type in `type` when `key` is reserved; false for a free key.
 inline bool reserved_type(const std::string& key, HyperType& type) {
   for (const ReservedKey& k : reserved_keys) {
     if (key == k.name) {
@@ -729,8 +729,8 @@ class WeightsFile {
   const T& get(const std::string& key, HyperType wanted) const {
     const auto it = hyper_index_.find(key);
     if (it == hyper_index_.end()) {
-      throw format_error(name_ + ": hyper-parameter '" + key + "': expected a " + weights_format::to_string(wanted) +
-                         " entry, found no entry of that name");
+      throw format_error(name_ + ": hyper-parameter '" + key + "': expected an entry of type " + weights_format::to_string(wanted) +
+                         ", found no entry of that name");
     }
     const HyperValue& value = hyper_[it->second].second;
     if (const T* v = std::get_if<T>(&value)) return *v;
