@@ -3,6 +3,7 @@
 // builder that applies the non-finite policy while a reader fills it.
 #include <cmath>
 #include <cstddef>
+#include <limits>
 #include <string>
 
 #include "eadreg/core/error.hpp"
@@ -39,8 +40,9 @@ class ScanBuilder {
     const double values[4] = {x, y, z, intensity};
     const char* names[4] = {"x", "y", "z", "intensity"};
     for (int k = 0; k < (has_intensity_ ? 4 : 3); ++k) {
-      // Values beyond float range become Inf once stored, so check as float.
-      if (!std::isfinite(static_cast<float>(values[k]))) {
+      // Values beyond float range would become Inf once stored (and the
+      // narrowing itself is undefined), so they count as non-finite.
+      if (!(std::fabs(values[k]) <= static_cast<double>(std::numeric_limits<float>::max()))) {
         if (policy_ == NonFinite::drop) {
           ++scan_.dropped_non_finite;
           return;
