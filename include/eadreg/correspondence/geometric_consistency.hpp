@@ -1,0 +1,147 @@
+#pragma once
+// Pairwise geometric consistency over scored correspondences. Not part of the
+// paper: rigid motion preserves distances, so true matches agree pairwise while
+// wrong ones rarely do. The default preset runs it between the coarse
+// predictor (eq. 6-8) and the weighted solver (eq. 9) so that a handful of
+// gross outliers cannot drag the least-squares answer; the `paper` preset
+// uses NullConsistency.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <numeric>
+#include <vector>
+
+#include "eadreg/core/error.hpp"
+#include "eadreg/core/types.hpp"
+#include "eadreg/solver/weighted_kabsch.hpp"
+
+namespace eadreg {
+
+/// Correspondence candidates: column i of `source` (source frame) matches
+/// column i of `target` (target frame) with a score >= 0.
+struct ScoredCorrespondences {
+  Points3f source;
+  Points3f target;
+  Eigen::VectorXf score;
+};
+
+struct ConsistencyResult {
+  Eigen::VectorXf weights;  ///< per input correspondence; 0 for rejected ones
+  int inliers = 0;          ///< correspondences kept
+  Transform T_target_source = Transform::Identity();  ///< fit to the kept set
+  bool valid = false;       ///< false when no consistent set of at least min_inliers exists
+};
+
+struct SpectralConsistencyOptions {
+  int max_candidates = 600;        ///< highest-scored correspondences considered
+  float distance_tolerance = 1.0f; ///< metres; |d_source - d_target| for two matches to agree
+  int seeds = 12;                  ///< clique seeds taken from the leading eigenvector
+  int power_iterations = 20;
+  float inlier_distance = 1.2f;    ///< metres; residual gate when re-collecting inliers
+  int min_inliers = 4;
+};
+
+/// Spectral seeding (leading eigenvector of the compatibility matrix) plus a
+/// greedy clique per seed; the largest clique gives a transform, and every
+/// candidate within `inlier_distance` of it is kept with its score as weight.
+class SpectralConsistency {
+ public:
+  SpectralConsistencyOptions options;
+
+  ConsistencyResult filter(const ScoredCorrespondences& c) const {
+    const Eigen::Index n_all = c.source.cols();
+    if (c.target.cols() != n_all || c.score.size() != n_all) {
+      throw invalid_argument("SpectralConsistency: source, target and score sizes differ");
+    }
+    if (!c.score.allFinite() || (n_all > 0 && c.score.minCoeff() < 0)) {
+      throw invalid_argument("SpectralConsistency: scores must be finite and >= 0");
+    }
+    ConsistencyResult result;
+    result.weights = Eigen::VectorXf::Zero(n_all);
+    if (n_all < options.min_inliers) return result;
+
+    // Highest scores first; ties by index for determinism.
+    std::vector<int> order(static_cast<std::size_t>(n_all));
+    std::iota(order.begin(), order.end(), 0);
+    const auto m = static_cast<int>(std::min<Eigen::Index>(n_all, options.max_candidates));
+    std::partial_sort(order.begin(), order.begin() + m, order.end(), [&](int a, int b) {
+      return c.score(a) > c.score(b) || (c.score(a) == c.score(b) && a < b);
+    });
+    order.resize(static_cast<std::size_t>(m));
+
+    const float tol2 = options.distance_tolerance * options.distance_tolerance;
+    Eigen::MatrixXf compat = Eigen::MatrixXf::Zero(m, m);
+    for (int a = 0; a < m; ++a) {
+      for (int b = a + 1; b < m; ++b) {
+        const float ds = (c.source.col(order[a]) - c.source.col(order[b])).norm();
+        const float dt = (c.target.col(order[a]) - c.target.col(order[b])).norm();
+        const float e = ds - dt;
+        const float v = std::max(0.0f, 1.0f - e * e / tol2);
+        compat(a, b) = compat(b, a) = v;
+      }
+    }
+    Eigen::VectorXf v = Eigen::VectorXf::Ones(m) / std::sqrt(static_cast<float>(m));
+    for (int it = 0; it < options.power_iterations; ++it) {
+      Eigen::VectorXf next = compat * v;
+      const float norm = next.norm();
+      if (norm <= 0.0f) break;
+      v = next / norm;
+    }
+    std::vector<int> by_eigen(static_cast<std::size_t>(m));
+    std::iota(by_eigen.begin(), by_eigen.end(), 0);
+    std::stable_sort(by_eigen.begin(), by_eigen.end(), [&](int a, int b) { return v(a) > v(b); });
+
+    std::vector<int> best;
+    const int seeds = std::min(options.seeds, m);
+    std::vector<int> clique;
+    for (int s = 0; s < seeds; ++s) {
+      clique.assign(1, by_eigen[static_cast<std::size_t>(s)]);
+      for (int cand : by_eigen) {
+        if (cand == clique.front()) continue;
+        bool agrees = true;
+        for (int member : clique) {
+          if (compat(cand, member) <= 0.0f) {
+            agrees = false;
+            break;
+          }
+        }
+        if (agrees) clique.push_back(cand);
+      }
+      if (clique.size() > best.size()) best = clique;
+    }
+    if (static_cast<int>(best.size()) < options.min_inliers) return result;
+
+    Points3f src(3, static_cast<Eigen::Index>(best.size())), tgt(3, static_cast<Eigen::Index>(best.size()));
+    for (std::size_t i = 0; i < best.size(); ++i) {
+      src.col(static_cast<Eigen::Index>(i)) = c.source.col(order[static_cast<std::size_t>(best[i])]);
+      tgt.col(static_cast<Eigen::Index>(i)) = c.target.col(order[static_cast<std::size_t>(best[i])]);
+    }
+    const auto fit = weighted_kabsch(src, tgt, Eigen::VectorXd::Ones(src.cols()));
+    if (!fit.ok()) return result;
+
+    const Points3f warped = transform_points(fit.T_target_source, c.source);
+    const float gate2 = options.inlier_distance * options.inlier_distance;
+    for (Eigen::Index i = 0; i < n_all; ++i) {
+      if ((warped.col(i) - c.target.col(i)).squaredNorm() <= gate2) {
+        result.weights(i) = std::max(c.score(i), 1e-6f);
+        ++result.inliers;
+      }
+    }
+    result.T_target_source = fit.T_target_source;
+    result.valid = result.inliers >= options.min_inliers;
+    return result;
+  }
+};
+
+/// Keeps every correspondence with its score as weight (the paper's coarse stage).
+struct NullConsistency {
+  ConsistencyResult filter(const ScoredCorrespondences& c) const {
+    ConsistencyResult result;
+    result.weights = c.score;
+    result.inliers = static_cast<int>(c.score.size());
+    result.valid = true;
+    return result;
+  }
+};
+
+}  // namespace eadreg

@@ -1,0 +1,96 @@
+#pragma once
+// The fine stage (paper section 3.3, Algorithm 1): S DDIM steps per fine
+// level. Each step re-warps the source superpoints with the accumulated
+// transform (eq. 13, 15), rebuilds F_G^t from their K nearest target
+// superpoints in 3D (eq. 11), lets F_f denoise the correspondence C_t into
+// C^_0 (eq. 10), turns softmax(C^_0) into fused points and confidences
+// (eq. 14), solves a weighted SVD for the step's transform, and moves C_t to
+// the next timestep with the DDIM update.
+#include <random>
+#include <string>
+#include <vector>
+
+#include "eadreg/correspondence/candidates.hpp"
+#include "eadreg/correspondence/features.hpp"
+#include "eadreg/diffusion/ddim.hpp"
+#include "eadreg/nn/correspondence_net.hpp"
+#include "eadreg/nn/layers.hpp"
+#include "eadreg/search/kdtree.hpp"
+#include "eadreg/solver/weighted_kabsch.hpp"
+
+namespace eadreg {
+
+struct FineLevelResult {
+  Transform T_target_source = Transform::Identity();  ///< after the last step
+  std::vector<Transform> step_transforms;             ///< accumulated transform after each step (eq. 15)
+  double mean_confidence = 0.0;                       ///< of the last step
+  bool degenerate = false;                            ///< a step's solver failed; the level stopped there
+  std::string message;
+};
+
+struct FineStepSettings {
+  int K = 3;
+  int sampling_steps = 3;       ///< S
+  double eta = 0.0;             ///< 0 = deterministic DDIM
+  int time_embedding_dim = 16;
+  float logit_scale = 1.0f;
+};
+
+/// One fine level of Algorithm 1. `target_tree` indexes target.points.
+class AutoregressiveDdimRefiner {
+ public:
+  FineLevelResult refine_level(const SuperpointsRef& source, const SuperpointsRef& target, const KdTree3f& target_tree,
+                               const Transform& T_initial, const CorrespondenceNet& denoiser,
+                               const DdimScheduler& scheduler, const FineStepSettings& settings,
+                               std::mt19937_64& rng) const {
+    const Eigen::Index N = source.points.cols();
+    const Eigen::Index K = settings.K;
+    const Eigen::Index E = settings.time_embedding_dim;
+    const std::vector<int> timesteps = scheduler.sampling_timesteps(settings.sampling_steps);
+    FineLevelResult result;
+    Transform T = T_initial;
+    Eigen::MatrixXf x_t = DdimScheduler::standard_normal(K, N, rng);  // C_T ~ N(0, I) (line 1)
+    for (std::size_t s = 0; s < timesteps.size(); ++s) {
+      const int t = timesteps[s];
+      const int t_prev = s + 1 < timesteps.size() ? timesteps[s + 1] : -1;
+      const Points3f warped = transform_points(T, source.points);
+      const Candidates candidates = spatial_candidates(warped, target_tree, static_cast<std::size_t>(K));
+      const SuperpointsRef warped_ref{warped, source.descriptors, source.uncertainties};
+      const Eigen::MatrixXf features = fine_features(warped_ref, target, candidates);
+      // Input columns: [C_t (1), time embedding (E), F_G^t, F_D].
+      Eigen::MatrixXf input(1 + E + features.rows(), N * K);
+      input.row(0) = Eigen::Map<const Eigen::RowVectorXf>(x_t.data(), N * K);
+      input.middleRows(1, E) = sinusoidal_time_embedding(t, E).replicate(1, N * K);
+      input.bottomRows(features.rows()) = features;
+      const CorrespondenceOutput out = denoiser.forward(input, K, settings.logit_scale);
+      Points3f fused = Points3f::Zero(3, N);
+      for (Eigen::Index i = 0; i < N; ++i)
+        for (Eigen::Index k = 0; k < K; ++k) fused.col(i) += out.weights(k, i) * target.points.col(candidates.target_indices(k, i));
+      const WeightedKabschResult step = weighted_kabsch(warped, fused, out.confidence.cast<double>());
+      if (!step.ok()) {
+        result.degenerate = true;
+        result.message = std::string("fine step solver: ") + to_string(step.status);
+        break;
+      }
+      T = step.T_target_source * T;  // eq. 15: the history product
+      result.step_transforms.push_back(T);
+      result.mean_confidence = out.confidence.mean();
+      x_t = scheduler.step(x_t, out.logits, t, t_prev, settings.eta, rng);  // lines 9-10
+    }
+    result.T_target_source = T;
+    return result;
+  }
+};
+
+/// The paper's "only coarse" ablation: no fine stage.
+struct NullRefiner {
+  FineLevelResult refine_level(const SuperpointsRef&, const SuperpointsRef&, const KdTree3f&, const Transform& T_initial,
+                               const CorrespondenceNet&, const DdimScheduler&, const FineStepSettings&,
+                               std::mt19937_64&) const {
+    FineLevelResult result;
+    result.T_target_source = T_initial;
+    return result;
+  }
+};
+
+}  // namespace eadreg

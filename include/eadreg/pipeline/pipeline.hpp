@@ -1,0 +1,324 @@
+#pragma once
+// Pipeline<...>: the EADReg registration composed from policy types, each a
+// public member that can be replaced or run on its own. Data flow and stage
+// names: docs/pipeline.md. Ablations of the paper (only coarse, without GMM,
+// K, S, J) are run-time options.
+#include <algorithm>
+#include <chrono>
+#include <memory>
+#include <random>
+#include <string>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "eadreg/core/error.hpp"
+#include "eadreg/core/point_traits.hpp"
+#include "eadreg/core/types.hpp"
+#include "eadreg/core/validate.hpp"
+#include "eadreg/correspondence/coarse_predictor.hpp"
+#include "eadreg/correspondence/geometric_consistency.hpp"
+#include "eadreg/diffusion/autoregressive_refiner.hpp"
+#include "eadreg/diffusion/ddim.hpp"
+#include "eadreg/features/fpfh.hpp"
+#include "eadreg/features/normals.hpp"
+#include "eadreg/gmm/bgmm_filter.hpp"
+#include "eadreg/pipeline/model.hpp"
+#include "eadreg/pipeline/preprocess.hpp"
+#include "eadreg/pipeline/result.hpp"
+#include "eadreg/sampling/superpoints.hpp"
+#include "eadreg/search/kdtree.hpp"
+#include "eadreg/solver/point_to_plane_icp.hpp"
+#include "eadreg/solver/weighted_kabsch.hpp"
+
+namespace eadreg {
+
+/// Run-time settings. Zero for a count means "as the model was trained".
+struct PipelineOptions {
+  std::vector<float> descriptor_radii{2.5f, 2.0f, 2.0f};  ///< FPFH radius per level, coarse first (m)
+  int coarse_k = 0;          ///< K of the coarse candidates (eq. 6)
+  int fine_k = 0;            ///< K of the fine candidates (eq. 11)
+  int sampling_steps = 0;    ///< S, DDIM steps per fine level
+  int gmm_components = 8;    ///< J (eq. 1)
+  bool use_gmm = true;       ///< false: the paper's "w/o GMM"
+  bool only_coarse = false;  ///< true: the paper's "only coarse"
+  bool use_consistency = true;   ///< pairwise-consistency gate before eq. 9 (not in the paper)
+  bool dense_refinement = true;  ///< point-to-plane ICP after the fine stage (not in the paper)
+  std::uint64_t seed = 0;    ///< subsets and the DDIM noise
+  int threads = 1;           ///< the two clouds are processed in parallel when > 1 and OpenMP is on
+  std::size_t min_points = 100;       ///< distinct points after the voxel grid, per cloud
+  double min_inlier_ratio = 0.2;      ///< of the dense refinement, below which the answer is low_confidence
+  int min_consistent = 6;             ///< correspondences agreeing with the coarse answer
+};
+
+/// Superpoints of one level with their descriptors and uncertainties.
+struct LevelFeatures {
+  Points3f points;
+  Descriptors descriptors;
+  Eigen::VectorXf uncertainties;
+  SuperpointsRef ref() const { return {points, descriptors, uncertainties}; }
+};
+
+/// Everything computed from one cloud alone.
+struct CloudFeatures {
+  Points3f dense;                       ///< preprocessed cloud
+  Eigen::Index voxels = 0;
+  std::vector<LevelFeatures> levels;    ///< coarse first
+  std::unique_ptr<KdTree3f> dense_tree;
+  double preprocess_ms = 0, detector_ms = 0, descriptor_ms = 0;
+};
+
+namespace detail {
+template <class T, class = void>
+struct has_gmm_fitter : std::false_type {};
+template <class T>
+struct has_gmm_fitter<T, std::void_t<decltype(std::declval<T&>().fitter.options.components)>> : std::true_type {};
+}  // namespace detail
+
+template <class Detector = SuperpointDetector<UniformWeights>, class Descriptor = FpfhDescriptor,
+          class OutlierFilter = BgmmFilter<MeanDistance>, class Predictor = CoarsePredictor,
+          class Consistency = SpectralConsistency, class Refiner = AutoregressiveDdimRefiner,
+          class DenseRefiner = PointToPlaneIcp, class Sampler = Preprocessor>
+class Pipeline {
+ public:
+  Sampler sampler{};
+  Detector detector{};
+  Descriptor descriptor{};
+  OutlierFilter outlier_filter{};
+  Predictor predictor{};
+  Consistency consistency{};
+  Refiner refiner{};
+  DenseRefiner dense_refiner{};
+  PipelineOptions options{};
+
+  explicit Pipeline(std::shared_ptr<const Model> model, PipelineOptions opts = {})
+      : options(std::move(opts)), model_(std::move(model)) {
+    if (!model_) throw invalid_argument("Pipeline: no model given");
+    const auto& h = model_->hyper();
+    if (h.descriptor_dim != Descriptor::dimension) {
+      throw invalid_argument("Pipeline: the model was trained on " + std::to_string(h.descriptor_dim) + "-d " +
+                             h.descriptor_type + " descriptors, this pipeline computes " +
+                             std::to_string(Descriptor::dimension) + "-d ones");
+    }
+    detector.sizes = h.levels;
+  }
+
+  const Model& model() const { return *model_; }
+
+  /// Preprocessing, superpoints and descriptors of one cloud (no pairing).
+  CloudFeatures describe(const Points3f& raw, std::uint64_t seed) const {
+    using clock = std::chrono::steady_clock;
+    CloudFeatures f;
+    auto t0 = clock::now();
+    PreprocessResult pre = sampler(raw, seed);
+    f.dense = std::move(pre.points);
+    f.voxels = pre.voxels;
+    f.dense_tree = std::make_unique<KdTree3f>(f.dense);
+    auto t1 = clock::now();
+    if (f.voxels < static_cast<Eigen::Index>(options.min_points)) return f;
+    std::vector<SuperpointLevel> levels = detector(f.dense);
+    auto t2 = clock::now();
+    f.levels.resize(levels.size());
+    for (std::size_t l = 0; l < levels.size(); ++l) {
+      const float radius = options.descriptor_radii.at(std::min(l, options.descriptor_radii.size() - 1));
+      DescriptorSet d = descriptor.compute(f.dense, *f.dense_tree, levels[l].points, radius);
+      f.levels[l].points = std::move(levels[l].points);
+      f.levels[l].descriptors = std::move(d.descriptors);
+      f.levels[l].uncertainties = std::move(d.uncertainty);
+    }
+    auto t3 = clock::now();
+    f.preprocess_ms = ms(t0, t1);
+    f.detector_ms = ms(t1, t2);
+    f.descriptor_ms = ms(t2, t3);
+    return f;
+  }
+
+  /// Registers `source` to `target`: the result's T_target_source maps
+  /// source points into the target frame. Accepts any cloud type with
+  /// cloud_traits (core/point_traits.hpp). Throws invalid_argument on an
+  /// empty cloud or NaN/Inf coordinates; other problems are a status.
+  template <class SourceCloud, class TargetCloud>
+  RegistrationResult register_pair(const SourceCloud& source, const TargetCloud& target) const {
+    const Points3f source_points = to_points3f(source);
+    const Points3f target_points = to_points3f(target);
+    require_finite_cloud(source_points, 1, "register_pair (source)");
+    require_finite_cloud(target_points, 1, "register_pair (target)");
+    using clock = std::chrono::steady_clock;
+    const auto start = clock::now();
+    validate_options();
+
+    CloudFeatures clouds[2];
+    const Points3f* raw[2] = {&source_points, &target_points};
+#if defined(_OPENMP)
+#pragma omp parallel for num_threads(options.threads > 1 ? 2 : 1) schedule(static)
+#endif
+    for (int c = 0; c < 2; ++c) clouds[c] = describe(*raw[c], options.seed * 2 + static_cast<std::uint64_t>(c));
+    CloudFeatures& src = clouds[0];
+    CloudFeatures& tgt = clouds[1];
+
+    RegistrationResult r;
+    r.source_points = static_cast<int>(src.voxels);
+    r.target_points = static_cast<int>(tgt.voxels);
+    r.stage_times.push_back({"preprocess", src.preprocess_ms + tgt.preprocess_ms});
+    if (src.levels.empty() || tgt.levels.empty()) {
+      r.status = Status::too_few_points;
+      r.message = "after the voxel grid the source has " + std::to_string(src.voxels) + " and the target " +
+                  std::to_string(tgt.voxels) + " distinct points; at least " + std::to_string(options.min_points) +
+                  " are needed";
+      return finish(r, start);
+    }
+    r.stage_times.push_back({"detector", src.detector_ms + tgt.detector_ms});
+    r.stage_times.push_back({"descriptor", src.descriptor_ms + tgt.descriptor_ms});
+
+    // Coarse stage: GMM purification (eq. 1-2), predictor (eq. 3-8), solver (eq. 9).
+    auto t = clock::now();
+    const LevelFeatures& sc = src.levels.front();
+    const LevelFeatures& tc = tgt.levels.front();
+    std::vector<bool> source_mask(static_cast<std::size_t>(sc.points.cols()), true);
+    std::vector<bool> target_mask(static_cast<std::size_t>(tc.points.cols()), true);
+    if (options.use_gmm) {
+      OutlierFilter filter = outlier_filter;
+      if constexpr (detail::has_gmm_fitter<OutlierFilter>::value) filter.fitter.options.components = options.gmm_components;
+      OutlierFilterResult kept = filter.filter(sc.points, tc.points);
+      source_mask = std::move(kept.source_mask);
+      target_mask = std::move(kept.target_mask);
+    }
+    r.source_kept = count(source_mask);
+    r.target_kept = count(target_mask);
+    r.source_filtered = static_cast<int>(source_mask.size()) - r.source_kept;
+    r.target_filtered = static_cast<int>(target_mask.size()) - r.target_kept;
+    r.stage_times.push_back({"gmm_filter", ms(t, clock::now())});
+
+    t = clock::now();
+    const int coarse_k = options.coarse_k > 0 ? options.coarse_k : model_->hyper().coarse_k;
+    if (r.source_kept < 3 || r.target_kept < coarse_k) {
+      r.status = Status::too_few_points;
+      r.message = "the outlier filter kept " + std::to_string(r.source_kept) + " source and " +
+                  std::to_string(r.target_kept) + " target superpoints";
+      return finish(r, start);
+    }
+    const CoarsePrediction coarse = predictor.predict(sc.ref(), tc.ref(), source_mask, target_mask,
+                                                      static_cast<std::size_t>(coarse_k), model_->coarse());
+    r.coarse_confidence = coarse.net.confidence.mean();
+    Eigen::VectorXd coarse_weights = coarse.net.confidence.cast<double>();
+    if (options.use_consistency) {
+      const ConsistencyResult gate = consistency.filter(candidate_correspondences(coarse, tc));
+      if (!gate.valid || gate.inliers < options.min_consistent) {
+        r.status = Status::low_confidence;
+        r.message = "only " + std::to_string(gate.inliers) + " coarse correspondences agree with each other";
+        r.stage_times.push_back({"coarse", ms(t, clock::now())});
+        return finish(r, start);
+      }
+      r.T_coarse = gate.T_target_source;
+    } else {
+      const WeightedKabschResult solved = weighted_kabsch(coarse.source_points, coarse.fused_points, coarse_weights);
+      if (!solved.ok()) {
+        r.status = Status::degenerate;
+        r.message = std::string("coarse solver: ") + to_string(solved.status);
+        r.stage_times.push_back({"coarse", ms(t, clock::now())});
+        return finish(r, start);
+      }
+      r.T_coarse = solved.T_target_source;
+    }
+    r.T_target_source = r.T_coarse;
+    r.stage_times.push_back({"coarse", ms(t, clock::now())});
+
+    // Fine stage: Algorithm 1 on each fine level, coarse to fine.
+    t = clock::now();
+    if (!options.only_coarse) {
+      const auto& h = model_->hyper();
+      const DdimScheduler scheduler(h.training_steps, noise_schedule_from_string(h.noise_schedule));
+      FineStepSettings settings;
+      settings.K = options.fine_k > 0 ? options.fine_k : h.fine_k;
+      settings.sampling_steps = options.sampling_steps > 0 ? options.sampling_steps : h.sampling_steps;
+      settings.eta = h.ddim_eta;
+      settings.time_embedding_dim = h.time_embedding_dim;
+      settings.logit_scale = static_cast<float>(h.fine_logit_scale);
+      std::mt19937_64 rng(options.seed);
+      for (std::size_t l = 1; l < src.levels.size(); ++l) {
+        const KdTree3f target_tree(tgt.levels[l].points);
+        const FineLevelResult level = refiner.refine_level(src.levels[l].ref(), tgt.levels[l].ref(), target_tree,
+                                                           r.T_target_source, model_->fine(), scheduler, settings, rng);
+        r.T_fine_steps.insert(r.T_fine_steps.end(), level.step_transforms.begin(), level.step_transforms.end());
+        r.T_target_source = level.T_target_source;
+        r.fine_confidence = level.mean_confidence;
+        if (level.degenerate) {
+          r.status = Status::degenerate;
+          r.message = level.message;
+          r.stage_times.push_back({"fine", ms(t, clock::now())});
+          return finish(r, start);
+        }
+      }
+    }
+    r.stage_times.push_back({"fine", ms(t, clock::now())});
+
+    // Dense refinement on the preprocessed clouds (default preset only).
+    t = clock::now();
+    if (options.dense_refinement) {
+      const Points3f target_normals = estimate_normals(*tgt.dense_tree, descriptor.normals);
+      const PointToPlaneIcpResult icp = dense_refiner.refine(src.dense, *tgt.dense_tree, target_normals, r.T_target_source);
+      r.T_target_source = icp.T_target_source;
+      r.inlier_ratio = icp.inlier_ratio;
+      r.stage_times.push_back({"dense_refine", ms(t, clock::now())});
+      if (icp.degenerate) {
+        r.status = Status::degenerate;
+        r.message = "the dense refinement is unconstrained in some direction (smallest information eigenvalue " +
+                    std::to_string(icp.min_information_eigenvalue) + ")";
+        return finish(r, start);
+      }
+      if (icp.inlier_ratio < options.min_inlier_ratio) {
+        r.status = Status::low_confidence;
+        r.message = "only " + std::to_string(icp.inlier_ratio * 100.0) + "% of the source points found a target surface";
+        return finish(r, start);
+      }
+    }
+    r.status = Status::ok;
+    return finish(r, start);
+  }
+
+ private:
+  static double ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+    return std::chrono::duration<double, std::milli>(b - a).count();
+  }
+  static int count(const std::vector<bool>& mask) {
+    return static_cast<int>(std::count(mask.begin(), mask.end(), true));
+  }
+  static RegistrationResult& finish(RegistrationResult& r, std::chrono::steady_clock::time_point start) {
+    r.total_ms = ms(start, std::chrono::steady_clock::now());
+    return r;
+  }
+
+  /// Every coarse candidate (not only the fused point) with score w_ik * c_i,
+  /// so the consistency gate can pick the right one of the K.
+  static ScoredCorrespondences candidate_correspondences(const CoarsePrediction& p, const LevelFeatures& target) {
+    const Eigen::Index n = p.candidates.size(), K = p.candidates.k();
+    ScoredCorrespondences c;
+    c.source.resize(3, n * K);
+    c.target.resize(3, n * K);
+    c.score.resize(n * K);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      for (Eigen::Index k = 0; k < K; ++k) {
+        c.source.col(i * K + k) = p.source_points.col(i);
+        c.target.col(i * K + k) = target.points.col(p.candidates.target_indices(k, i));
+        c.score(i * K + k) = p.net.weights(k, i) * p.net.confidence(i);
+      }
+    }
+    return c;
+  }
+
+  void validate_options() const {
+    if (options.threads < 1) throw invalid_argument("Pipeline: threads must be >= 1, got " + std::to_string(options.threads));
+    if (options.descriptor_radii.empty()) throw invalid_argument("Pipeline: descriptor_radii is empty");
+    for (float radius : options.descriptor_radii) {
+      if (!(radius > 0.0f)) throw invalid_argument("Pipeline: descriptor radii must be > 0");
+    }
+    if (options.coarse_k < 0 || options.fine_k < 0 || options.sampling_steps < 0) {
+      throw invalid_argument("Pipeline: K and S must be >= 0 (0 = the model's)");
+    }
+    if (options.gmm_components < 1) throw invalid_argument("Pipeline: J must be >= 1");
+  }
+
+  std::shared_ptr<const Model> model_;
+};
+
+}  // namespace eadreg

@@ -1,0 +1,62 @@
+#pragma once
+// What a registration returns. Meaning of each status: docs/result.md.
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "eadreg/core/types.hpp"
+
+namespace eadreg {
+
+/// Whether the answer can be trusted. Anything but `ok` means: do not use
+/// T_target_source without another check.
+enum class Status {
+  ok,                ///< every stage ran and the final confidence passed its threshold
+  too_few_points,    ///< a cloud had too few valid points for the configured stages
+  degenerate,        ///< the geometry does not constrain all six degrees of freedom
+  low_confidence,    ///< the stages ran but too little support was found for the answer
+};
+
+inline const char* to_string(Status status) {
+  switch (status) {
+    case Status::ok: return "ok";
+    case Status::too_few_points: return "too_few_points";
+    case Status::degenerate: return "degenerate";
+    case Status::low_confidence: return "low_confidence";
+  }
+  return "unknown";
+}
+
+/// Wall time of one stage, in milliseconds (monotonic clock).
+struct StageTime {
+  std::string stage;
+  double ms = 0.0;
+};
+
+/// Full output of Pipeline::register_pair and eadreg::align.
+struct RegistrationResult {
+  Status status = Status::low_confidence;
+  std::string message;  ///< why the status is not ok (empty when ok)
+
+  Transform T_target_source = Transform::Identity();  ///< final answer
+  Transform T_coarse = Transform::Identity();         ///< after the coarse stage (eq. 9)
+  std::vector<Transform> T_fine_steps;                ///< accumulated transform after each DDIM step (eq. 15)
+
+  double coarse_confidence = 0.0;  ///< mean predicted confidence w_i of the coarse correspondences (eq. 8)
+  double fine_confidence = 0.0;    ///< mean confidence of the last fine step
+  double inlier_ratio = 0.0;       ///< fraction of final correspondences within the inlier distance
+
+  int source_points = 0;           ///< after preprocessing
+  int target_points = 0;
+  int source_kept = 0;             ///< coarse superpoints kept by the outlier filter (eq. 2)
+  int target_kept = 0;
+  int source_filtered = 0;         ///< coarse superpoints removed by the outlier filter
+  int target_filtered = 0;
+
+  std::vector<StageTime> stage_times;  ///< in pipeline order
+  double total_ms = 0.0;
+
+  bool ok() const { return status == Status::ok; }
+};
+
+}  // namespace eadreg

@@ -1,0 +1,129 @@
+#pragma once
+// Dense point-to-plane ICP, warm-started from the fine stage. Not part of the
+// paper: the default preset adds it because it measurably improves accuracy
+// (docs/ablations.md); the `paper` preset uses NullDenseRefiner.
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+
+#include "eadreg/core/error.hpp"
+#include "eadreg/core/types.hpp"
+#include "eadreg/search/kdtree.hpp"
+
+namespace eadreg {
+
+struct PointToPlaneIcpOptions {
+  int max_iterations = 20;
+  double max_correspondence_distance = 1.0;  ///< metres; pairs farther apart are ignored
+  double final_correspondence_distance = 0.3;  ///< the gate shrinks geometrically to this
+  double huber_delta = 0.05;                 ///< metres; robust kernel on the plane residual
+  double convergence_rotation = 1e-5;        ///< radians per iteration
+  double convergence_translation = 1e-4;     ///< metres per iteration
+  /// Smallest eigenvalue of the normalised 6x6 information matrix below which
+  /// the problem is called degenerate (a plane, a tunnel).
+  double degeneracy_eigenvalue = 1e-3;
+};
+
+struct PointToPlaneIcpResult {
+  Transform T_target_source = Transform::Identity();
+  int iterations = 0;
+  int correspondences = 0;  ///< at the last iteration
+  double inlier_ratio = 0.0;  ///< correspondences / source points
+  double rmse = 0.0;          ///< point-to-plane, over correspondences, metres
+  double min_information_eigenvalue = 0.0;  ///< of the normalised information matrix
+  bool degenerate = false;
+};
+
+/// Dense refinement policy: point-to-plane Gauss-Newton with a Huber kernel.
+class PointToPlaneIcp {
+ public:
+  PointToPlaneIcpOptions options;
+
+  PointToPlaneIcp() = default;
+  explicit PointToPlaneIcp(PointToPlaneIcpOptions o) : options(o) {}
+
+  /// Refines T_target_source so that source points land on the target's
+  /// planes. `target_normals` are unit normals, one per column of
+  /// `target_tree.points()`.
+  PointToPlaneIcpResult refine(const Points3f& source, const KdTree3f& target_tree, const Points3f& target_normals,
+                               const Transform& T_target_source_initial) const {
+    if (source.cols() < 6) throw invalid_argument("PointToPlaneIcp: source needs at least 6 points");
+    if (target_normals.cols() != target_tree.size()) {
+      throw invalid_argument("PointToPlaneIcp: " + std::to_string(target_normals.cols()) + " normals for " +
+                             std::to_string(target_tree.size()) + " target points");
+    }
+    if (!T_target_source_initial.allFinite()) throw invalid_argument("PointToPlaneIcp: initial transform is not finite");
+    const Points3d source_d = source.cast<double>();
+    const Points3f& target = target_tree.points();
+    PointToPlaneIcpResult result;
+    Transform T = T_target_source_initial;
+    const int iterations = std::max(1, options.max_iterations);
+    const double shrink = iterations > 1 ? std::pow(options.final_correspondence_distance / options.max_correspondence_distance,
+                                                    1.0 / (iterations - 1))
+                                         : 1.0;
+    double gate = options.max_correspondence_distance;
+    Eigen::Matrix<double, 6, 6> H;
+    for (int it = 0; it < iterations; ++it) {
+      H.setZero();
+      Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+      const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
+      const Eigen::Vector3d t = T.topRightCorner<3, 1>();
+      int count = 0;
+      double squared_sum = 0.0;
+      const float gate2 = static_cast<float>(gate * gate);
+      for (Eigen::Index i = 0; i < source_d.cols(); ++i) {
+        const Eigen::Vector3d p = R * source_d.col(i) + t;
+        const auto [j, d2] = target_tree.nearest(p.cast<float>());
+        if (d2 > gate2) continue;
+        const Eigen::Vector3d q = target.col(j).cast<double>();
+        const Eigen::Vector3d n = target_normals.col(j).cast<double>();
+        const double r = n.dot(p - q);
+        // Jacobian of n.(exp(w) p + dt - q) at w = 0: [p x n, n].
+        Eigen::Matrix<double, 6, 1> J;
+        J.head<3>() = p.cross(n);
+        J.tail<3>() = n;
+        const double w = std::abs(r) <= options.huber_delta ? 1.0 : options.huber_delta / std::abs(r);
+        H.noalias() += w * J * J.transpose();
+        g.noalias() += w * J * r;
+        squared_sum += r * r;
+        ++count;
+      }
+      result.iterations = it + 1;
+      result.correspondences = count;
+      result.inlier_ratio = static_cast<double>(count) / static_cast<double>(source_d.cols());
+      result.rmse = count > 0 ? std::sqrt(squared_sum / count) : 0.0;
+      if (count < 6) {
+        result.degenerate = true;
+        break;
+      }
+      // Degeneracy: eigenvalues of the information matrix with rotation
+      // expressed at a 10 m lever arm, per correspondence, so the threshold
+      // does not depend on point count or scene scale units.
+      Eigen::Matrix<double, 6, 6> Hn = H / count;
+      Hn.topLeftCorner<3, 3>() /= 100.0;
+      Hn.topRightCorner<3, 3>() /= 10.0;
+      Hn.bottomLeftCorner<3, 3>() /= 10.0;
+      result.min_information_eigenvalue = Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>>(Hn, Eigen::EigenvaluesOnly).eigenvalues()(0);
+      result.degenerate = result.min_information_eigenvalue < options.degeneracy_eigenvalue;
+      const Eigen::Matrix<double, 6, 1> delta = -H.ldlt().solve(g);
+      if (!delta.allFinite()) {
+        result.degenerate = true;
+        break;
+      }
+      Transform step = Transform::Identity();
+      const double angle = delta.head<3>().norm();
+      if (angle > 0) step.topLeftCorner<3, 3>() = Eigen::AngleAxisd(angle, delta.head<3>() / angle).toRotationMatrix();
+      step.topRightCorner<3, 1>() = delta.tail<3>();
+      T = step * T;
+      gate = std::max(options.final_correspondence_distance, gate * shrink);
+      if (angle < options.convergence_rotation && delta.tail<3>().norm() < options.convergence_translation) break;
+    }
+    result.T_target_source = T;
+    return result;
+  }
+};
+
+}  // namespace eadreg
