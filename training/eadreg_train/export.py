@@ -1,0 +1,81 @@
+"""Export: the flat-binary model with batch norm folded (docs/weights-format.md)
+and golden vectors that tests/test_golden.cpp replays through the C++ code."""
+import numpy as np
+import torch
+
+from . import ddim, features
+from .model import folded_tensors
+from .stages import coarse_stage, fine_stage
+from .weights import WeightsFile
+
+
+def export_model(path, coarse_net, fine_net, cfg, args, D, levels, dataset):
+    w = WeightsFile(path)
+    w.set_int_list('levels', [int(dataset.pairs[0][f'src_{lv}_xyz'].shape[0]) for lv in levels])
+    w.set_int('coarse_k', cfg['K_coarse'])
+    w.set_int('fine_k', cfg['K_fine'])
+    w.set_int('sampling_steps', cfg['steps'])
+    w.set_int('training_steps', args.T)
+    w.set_string('noise_schedule', args.schedule)
+    w.set_float('ddim_eta', 0.0)
+    w.set_int('time_embedding_dim', cfg['time_dim'])
+    w.set_string('descriptor_type', 'fpfh')
+    w.set_int('descriptor_dim', D)
+    w.set_int('feature_layout_version', features.FEATURE_LAYOUT_VERSION)
+    w.set_float('fine_logit_scale', cfg['logit_scale'])
+    for name, tensor in folded_tensors(coarse_net, 'coarse') + folded_tensors(fine_net, 'fine'):
+        w.add_tensor(name, tensor)
+    w.save(path)
+    golden = path[:-5] + '.golden.eadw' if path.endswith('.eadw') else path + '.golden'
+    write_golden(golden, coarse_net, fine_net, cfg, args, levels, dataset)
+
+
+def write_golden(path, coarse_net, fine_net, cfg, args, levels, dataset):
+    """One pair through both stages, in eval mode, with every intermediate the
+    C++ side must reproduce."""
+    g = WeightsFile(path)
+    item = dataset[0]
+    batch = {k: v.unsqueeze(0) for k, v in item.items()}
+    g.set_int('coarse_k', cfg['K_coarse'])
+    g.set_int('fine_k', cfg['K_fine'])
+    for side in ('src', 'tgt'):
+        for lv_i, lv in enumerate(levels[:2]):
+            for what in ('xyz', 'desc', 'unc'):
+                g.add_tensor(f'{side}.{lv_i}.{what}', batch[f'{side}_{lv}_{what}'][0].numpy())
+        g.add_tensor(f'{side}.keep', batch[f'{side}_keep'][0].float().numpy())
+    with torch.no_grad():
+        c = coarse_stage(coarse_net, batch, levels[0], cfg['K_coarse'])
+        sx, sd, su = (batch[f'src_{levels[0]}_{w}'] for w in ('xyz', 'desc', 'unc'))
+        tx, td, tu = (batch[f'tgt_{levels[0]}_{w}'] for w in ('xyz', 'desc', 'unc'))
+        x, _ = features.coarse_features(sx, tx, sd, td, su, tu, c['idx'], batch['src_keep'], batch['tgt_keep'])
+        g.add_tensor('coarse.candidates', c['idx'][0].float().numpy())
+        g.add_tensor('coarse.input', x[0].numpy())
+        logits, weights, conf = coarse_net(x, cfg['K_coarse'])
+        g.add_tensor('coarse.logits', logits[0].numpy())
+        g.add_tensor('coarse.weights', weights[0].numpy())
+        g.add_tensor('coarse.confidence', conf[0].numpy())
+        T = np.eye(4, dtype=np.float32)
+        T[:3, :3] = c['R'][0].numpy()
+        T[:3, 3] = c['t'][0].numpy()
+        g.add_tensor('coarse.T', T)
+        schedule = {'alpha_bar': ddim.alpha_bar(args.T, args.schedule)}
+        steps = ddim.sampling_timesteps(args.T, cfg['steps'])
+        gen = torch.Generator().manual_seed(0)
+        record = {}
+
+        def hook(s, out):
+            if s == 0:
+                record.update(out)
+
+        fine_stage(fine_net, batch, levels[1], cfg['K_fine'], c['R'], c['t'], schedule, cfg['time_dim'],
+                   cfg['logit_scale'], 1, generator=gen, on_step=hook)
+        g.set_int('fine.timestep', steps[0])
+        g.add_tensor('fine.x_t', record['x_t'][0].numpy())
+        g.add_tensor('fine.candidates', record['idx'][0].float().numpy())
+        g.add_tensor('fine.c0', record['c0'][0].numpy())
+        g.add_tensor('fine.confidence', record['confidence'][0].numpy())
+        T = np.eye(4, dtype=np.float32)
+        T[:3, :3] = record['R'][0].numpy()
+        T[:3, 3] = record['t'][0].numpy()
+        g.add_tensor('fine.T', T)
+    g.save(path)
