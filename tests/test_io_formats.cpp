@@ -118,9 +118,15 @@ TEST_CASE("kitti bin: bad input is rejected with a clear error", "[io][kitti_bin
   std::string one_point;
   for (float v : {1.0f, 2.0f, 3.0f, 0.5f}) put(one_point, v);
 
-  SECTION("missing file") {
+  SECTION("missing file, or a directory") {
     const std::string msg = message_of<eadreg::io_error>([&] { eadreg::io::read_kitti_bin(dir.file("nope.bin")); });
     CHECK_THAT(msg, Catch::Contains("nope.bin"));
+    fs::create_directories(dir.file("folder.bin"));
+    for (const std::string ext : {".bin", ".ply", ".pcd"}) {
+      fs::create_directories(dir.file("folder" + ext));
+      CHECK_THAT(message_of<eadreg::io_error>([&] { eadreg::io::read_point_cloud(dir.file("folder" + ext)); }),
+                 Catch::Contains("directory"));
+    }
   }
   SECTION("empty file") {
     write_bytes(dir.file("empty.bin"), "");

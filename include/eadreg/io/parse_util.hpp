@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <string>
@@ -27,16 +28,26 @@ enum class NonFinite { reject, drop };
 
 namespace detail {
 
-/// Reads a whole file into memory; io_error when it cannot be opened or read.
+/// Reads a whole file into memory; io_error when it cannot be opened or read
+/// (a directory, say). Regular files are read in one go; others (pipes) in chunks.
 inline std::string read_file_bytes(const std::string& path) {
+  std::error_code ec;
+  const std::filesystem::file_status status = std::filesystem::status(path, ec);
+  if (std::filesystem::is_directory(status)) throw io_error(path + ": is a directory, expected a file");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw io_error(path + ": cannot open file for reading");
-  in.seekg(0, std::ios::end);
-  const std::streamoff size = in.tellg();
-  if (size < 0) throw io_error(path + ": cannot determine file size");
-  in.seekg(0, std::ios::beg);
-  std::string bytes(static_cast<std::size_t>(size), '\0');
-  if (size > 0 && !in.read(&bytes[0], size)) throw io_error(path + ": read failed");
+  std::string bytes;
+  if (std::filesystem::is_regular_file(status)) {
+    const std::uintmax_t size = std::filesystem::file_size(path, ec);
+    if (ec) throw io_error(path + ": cannot determine file size: " + ec.message());
+    if (size > bytes.max_size()) throw io_error(path + ": file too large to read into memory");
+    bytes.resize(static_cast<std::size_t>(size));
+    if (size > 0 && !in.read(&bytes[0], static_cast<std::streamsize>(size))) throw io_error(path + ": read failed");
+    return bytes;
+  }
+  char chunk[65536];
+  while (in.read(chunk, sizeof(chunk)) || in.gcount() > 0) bytes.append(chunk, static_cast<std::size_t>(in.gcount()));
+  if (in.bad()) throw io_error(path + ": read failed");
   return bytes;
 }
 
