@@ -4,6 +4,7 @@
 
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -201,6 +202,52 @@ TEST_CASE("geometric uncertainty grows with planarity and sparsity", "[features]
   CHECK_THROWS_AS((eadreg::GeometricUncertainty{0.0f, 10.0f}.at(eadreg::KdTree3f(corner), corner, nb)), eadreg::invalid_argument);
   CHECK_THROWS_AS((eadreg::GeometricUncertainty{1e-3f, -1.0f}.at(eadreg::KdTree3f(corner), corner, nb)), eadreg::invalid_argument);
   CHECK_THROWS_AS(unc.at(eadreg::KdTree3f(corner), corner, {0.0f, 0}), eadreg::invalid_argument);
+}
+
+TEST_CASE("spatial hash neighbourhoods equal the k-d tree's", "[features][normals]") {
+  const eadreg::Points3f cloud = mixed_cloud(11);
+  const eadreg::KdTree3f tree(cloud);
+  for (const eadreg::Neighbourhood nb : {eadreg::Neighbourhood{0.4f, 0}, eadreg::Neighbourhood{0.7f, 12}}) {
+    const eadreg::detail::SpatialHash hash(cloud, nb.radius);
+    std::vector<std::uint32_t> a, b;
+    std::vector<float> da, db;
+    for (Eigen::Index i = 0; i < cloud.cols(); i += 7) {
+      const Eigen::Vector3f q = cloud.col(i) + Eigen::Vector3f(0.01f, -0.02f, 0.03f);
+      eadreg::detail::gather_neighbourhood(tree, q, nb, a, da);
+      hash.gather(q, nb, b, db);
+      std::sort(a.begin(), a.end());
+      std::sort(b.begin(), b.end());
+      REQUIRE(a == b);
+    }
+  }
+  // So normals through either path agree.
+  const eadreg::Points3f n = eadreg::estimate_normals(tree);
+  for (Eigen::Index i = 0; i < cloud.cols(); i += 11) {
+    REQUIRE(eadreg::local_shape_at(tree, cloud.col(i), eadreg::NormalOptions{}.neighbourhood).normal.isApprox(n.col(i), 1e-5f));
+  }
+}
+
+TEST_CASE("FPFH angle bins equal Open3D's atan2 binning", "[features][fpfh]") {
+  constexpr double pi = 3.14159265358979323846;
+  auto open3d_bin = [&](double y, double x) {
+    const int b = static_cast<int>(std::floor(11 * (std::atan2(y, x) + pi) / (2.0 * pi)));
+    return b < 0 ? 0 : (b >= 11 ? 10 : b);
+  };
+  std::mt19937_64 rng(12);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int i = 0; i < 200000; ++i) {
+    const double y = u(rng), x = u(rng);
+    REQUIRE(eadreg::detail::angle_bin(y, x) == open3d_bin(y, x));
+  }
+  for (double y : {0.0, -0.0, 1.0, -1.0})
+    for (double x : {0.0, -0.0, 1.0, -1.0}) REQUIRE(eadreg::detail::angle_bin(y, x) == open3d_bin(y, x));
+  for (int k = 0; k <= 11; ++k) {  // just either side of each sector edge
+    const double edge = -pi + 2.0 * pi * k / 11.0;
+    for (double eps : {-1e-9, 1e-9}) {
+      REQUIRE(eadreg::detail::angle_bin(std::sin(edge + eps), std::cos(edge + eps)) ==
+              open3d_bin(std::sin(edge + eps), std::cos(edge + eps)));
+    }
+  }
 }
 
 TEST_CASE("FPFH of a plane is the analytic histogram", "[features][fpfh]") {

@@ -26,6 +26,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -66,38 +67,72 @@ namespace detail {
 constexpr int fpfh_bins = 11;
 constexpr int fpfh_dimension = 33;
 
+// Bin of the angle atan2(y, x) among 11 equal sectors of [−π, π], without
+// the atan2: the angle is past the sector edge θ_k exactly when
+// cos θ_k·y − sin θ_k·x ≥ 0, which is monotone in k within a half-plane.
+// It agrees with floor(11·(atan2(y, x) + π)/(2π)) (clamped, as Open3D) up
+// to rounding right at an edge, including atan2's signed-zero cases.
+inline int angle_bin(double y, double x) {
+  struct Edges {
+    double c[fpfh_bins], s[fpfh_bins];
+    Edges() {
+      constexpr double pi = 3.14159265358979323846;
+      for (int k = 0; k < fpfh_bins; ++k) {
+        c[k] = std::cos(-pi + 2.0 * pi * k / fpfh_bins);
+        s[k] = std::sin(-pi + 2.0 * pi * k / fpfh_bins);
+      }
+    }
+  };
+  static const Edges edges;
+  if (y == 0.0 && x == 0.0) return std::signbit(x) ? (std::signbit(y) ? 0 : fpfh_bins - 1) : fpfh_bins / 2;  // atan2(±0, ±0)
+  int bin;
+  int k;
+  int end;
+  if (std::signbit(y)) {  // angle in [−π, 0]: edges 1..5
+    bin = 0;
+    k = 1;
+    end = 6;
+  } else {  // angle in [0, π]: edges 6..10
+    bin = 5;
+    k = 6;
+    end = fpfh_bins;
+  }
+  for (; k < end; ++k) bin += edges.c[k] * y - edges.s[k] * x >= 0.0 ? 1 : 0;
+  return bin;
+}
+
 // Bin indices of one pair (Open3D's ComputePairFeatures and its binning).
 inline void fpfh_pair_bins(const Eigen::Vector3d& p1, const Eigen::Vector3d& n1, const Eigen::Vector3d& p2,
                            const Eigen::Vector3d& n2, int bins[3]) {
-  constexpr double pi = 3.14159265358979323846;
   Eigen::Vector3d dp = p2 - p1;
   const double d = dp.norm();
-  double f0 = 0.0, f1 = 0.0, f2 = 0.0;
+  auto clamp_bin = [](double x) {
+    const int b = static_cast<int>(std::floor(x));
+    return b < 0 ? 0 : (b >= fpfh_bins ? fpfh_bins - 1 : b);
+  };
   if (d != 0.0) {
-    const double a1 = n1.dot(dp) / d, a2 = n2.dot(dp) / d;
+    const double inv_d = 1.0 / d;
+    const double a1 = n1.dot(dp) * inv_d, a2 = n2.dot(dp) * inv_d;
     // Open3D swaps when acos|a1| > acos|a2|; acos is NaN above 1, so no swap then.
     const bool swap = std::abs(a1) <= 1.0 && std::abs(a2) <= 1.0 && std::abs(a1) < std::abs(a2);
     const Eigen::Vector3d& u = swap ? n2 : n1;
     const Eigen::Vector3d& other = swap ? n1 : n2;
     if (swap) dp = -dp;
     const double angle = swap ? -a2 : a1;
-    Eigen::Vector3d v = dp.cross(u);
+    const Eigen::Vector3d v = dp.cross(u);  // not normalised: only its direction matters
     const double vn = v.norm();
     if (vn != 0.0) {
-      v /= vn;
-      const Eigen::Vector3d w = u.cross(v);
-      f2 = angle;
-      f1 = v.dot(other);
-      f0 = std::atan2(w.dot(other), u.dot(other));
+      const double v_other = v.dot(other);
+      // f0 = atan2(w·n2, u·n2) with w = u × v/|v|: scaling both arguments by
+      // |v| > 0 keeps the angle, so no division is needed for its bin.
+      bins[0] = angle_bin(u.cross(v).dot(other), u.dot(other) * vn);
+      bins[1] = clamp_bin(11 * (v_other / vn + 1.0) * 0.5);
+      bins[2] = clamp_bin(11 * (angle + 1.0) * 0.5);
+      return;
     }
   }
-  auto clamp_bin = [](double x) {
-    const int b = static_cast<int>(std::floor(x));
-    return b < 0 ? 0 : (b >= fpfh_bins ? fpfh_bins - 1 : b);
-  };
-  bins[0] = clamp_bin(11 * (f0 + pi) / (2.0 * pi));
-  bins[1] = clamp_bin(11 * (f1 + 1.0) * 0.5);
-  bins[2] = clamp_bin(11 * (f2 + 1.0) * 0.5);
+  // Open3D's zero pair features: the middle bin of each sub-histogram.
+  bins[0] = bins[1] = bins[2] = fpfh_bins / 2;
 }
 
 // SPFH of a centre over the listed neighbours (coincident ones skipped).
@@ -130,19 +165,29 @@ struct GivenNormals {
 class LazyNormals {
  public:
   LazyNormals(const KdTree3f& tree, const NormalOptions& options)
-      : tree_(tree), options_(options), normals_(3, tree.size()), done_(static_cast<std::size_t>(tree.size()), 0) {}
+      : tree_(tree),
+        hash_(tree.points(), options.neighbourhood.radius),
+        options_(options),
+        normals_(3, tree.size()),
+        done_(static_cast<std::size_t>(tree.size()), 0) {}
   Eigen::Vector3f operator()(std::uint32_t i) {
     if (!done_[i]) {
       const Eigen::Vector3f p = tree_.points().col(i);
-      const std::size_t n = gather_neighbourhood(tree_, p, options_.neighbourhood, idx_, d2_);
+      const std::size_t n = hash_.gather(p, options_.neighbourhood, idx_, d2_);
       normals_.col(i) = local_shape(tree_.points(), idx_.data(), n, p, options_.viewpoint).normal;
       done_[i] = 1;
     }
     return normals_.col(i);
   }
+  /// Normal at an arbitrary position (not cached).
+  Eigen::Vector3f at(const Eigen::Vector3f& position) {
+    const std::size_t n = hash_.gather(position, options_.neighbourhood, idx_, d2_);
+    return local_shape(tree_.points(), idx_.data(), n, position, options_.viewpoint).normal;
+  }
 
  private:
   const KdTree3f& tree_;
+  SpatialHash hash_;
   NormalOptions options_;
   Points3f normals_;
   std::vector<std::uint8_t> done_;
@@ -150,21 +195,44 @@ class LazyNormals {
   std::vector<float> d2_;
 };
 
-// FPFH at every query; SPFH of dense points computed once and cached.
+// SPFH of dense points, computed once per neighbourhood and kept, so that
+// levels with the same FPFH radius share them (compute_levels).
+struct SpfhCache {
+  Neighbourhood neighbourhood{0.0f, 0};
+  std::unique_ptr<SpatialHash> hash;
+  std::vector<std::int32_t> slot;  // per dense point: its SPFH's index in `data`, or -1
+  std::vector<float> data;         // 33 per computed SPFH
+
+  void prepare(const Points3f& points, const Neighbourhood& wanted) {
+    if (hash && wanted.radius == neighbourhood.radius && wanted.max_neighbours == neighbourhood.max_neighbours &&
+        slot.size() == static_cast<std::size_t>(points.cols())) {
+      return;
+    }
+    neighbourhood = wanted;
+    hash = std::make_unique<SpatialHash>(points, wanted.radius);
+    slot.assign(static_cast<std::size_t>(points.cols()), -1);
+    data.clear();
+  }
+};
+
+// FPFH at every query.
 template <class NormalOf>
 Descriptors fpfh_engine(const KdTree3f& tree, NormalOf& normal_of, const Points3f& queries,
-                        const Points3f& query_normals, const FpfhOptions& options, std::vector<FpfhQueryInfo>* info) {
+                        const Points3f& query_normals, const FpfhOptions& options, std::vector<FpfhQueryInfo>* info,
+                        SpfhCache& cache) {
   const Points3f& points = tree.points();
+  cache.prepare(points, options.neighbourhood);
+  const SpatialHash& hash = *cache.hash;
+  std::vector<std::int32_t>& slot = cache.slot;
+  std::vector<float>& spfh_cache = cache.data;
   Descriptors out = Descriptors::Zero(fpfh_dimension, queries.cols());
   if (info) info->assign(static_cast<std::size_t>(queries.cols()), FpfhQueryInfo{});
-  std::vector<std::int32_t> slot(static_cast<std::size_t>(tree.size()), -1);
-  std::vector<float> spfh_cache;  // 33 per slot
   std::vector<std::uint32_t> q_idx, p_idx;
   std::vector<float> q_d2, p_d2;
   double centre_hist[fpfh_dimension], hist[fpfh_dimension];
   for (Eigen::Index j = 0; j < queries.cols(); ++j) {
     const Eigen::Vector3f q = queries.col(j);
-    const std::size_t n = gather_neighbourhood(tree, q, options.neighbourhood, q_idx, q_d2);
+    const std::size_t n = hash.gather(q, options.neighbourhood, q_idx, q_d2);
     std::size_t used = 0;
     for (std::size_t k = 0; k < n; ++k) used += points.col(q_idx[k]) != q ? 1 : 0;
     if (info) {
@@ -183,16 +251,17 @@ Descriptors fpfh_engine(const KdTree3f& tree, NormalOf& normal_of, const Points3
       const std::uint32_t p = q_idx[k];
       const double dist2 = (points.col(p).cast<double>() - qd).squaredNorm();
       if (dist2 == 0.0) continue;
+      const double weight = 1.0 / dist2;
       if (slot[p] < 0) {
         const Eigen::Vector3f pp = points.col(p);
-        const std::size_t m = gather_neighbourhood(tree, pp, options.neighbourhood, p_idx, p_d2);
+        const std::size_t m = hash.gather(pp, options.neighbourhood, p_idx, p_d2);
         spfh(points, pp, normal_of(p), p_idx.data(), m, normal_of, centre_hist);
         slot[p] = static_cast<std::int32_t>(spfh_cache.size() / fpfh_dimension);
         for (int b = 0; b < fpfh_dimension; ++b) spfh_cache.push_back(static_cast<float>(centre_hist[b]));
       }
       const float* s = spfh_cache.data() + static_cast<std::size_t>(slot[p]) * fpfh_dimension;
       for (int b = 0; b < fpfh_dimension; ++b) {
-        const double value = static_cast<double>(s[b]) / dist2;
+        const double value = static_cast<double>(s[b]) * weight;
         hist[b] += value;
         sums[b / fpfh_bins] += value;
       }
@@ -235,7 +304,8 @@ inline Descriptors compute_fpfh(const KdTree3f& tree, const Points3f& dense_norm
   require_finite_cloud(queries, 0, "compute_fpfh (queries)");
   require_finite_cloud(query_normals, 0, "compute_fpfh (query normals)");
   detail::GivenNormals normal_of{dense_normals};
-  return detail::fpfh_engine(tree, normal_of, queries, query_normals, options, info);
+  detail::SpfhCache cache;
+  return detail::fpfh_engine(tree, normal_of, queries, query_normals, options, info, cache);
 }
 
 /// Open3D's compute_fpfh_feature: FPFH at every point of the tree's cloud.
@@ -257,27 +327,58 @@ struct FpfhDescriptor {
   bool l2_normalize = true;           ///< the pipeline learns on unit descriptors
   GeometricUncertainty uncertainty{};
 
+  /// Descriptors of one level's superpoints with the FPFH radius of that level.
   DescriptorSet compute(const Points3f& dense, const KdTree3f& tree, const Points3f& superpoints, float radius) const {
+    validate(dense, tree);
+    detail::LazyNormals normal_of(tree, normals);
+    detail::SpfhCache cache;
+    return compute_level(tree, normal_of, cache, superpoints, radius);
+  }
+
+  /// Every level at once (`radii[l]` for `superpoints[l]`); the dense normals
+  /// are computed once and shared, which is cheaper than one compute() per level.
+  std::vector<DescriptorSet> compute_levels(const Points3f& dense, const KdTree3f& tree,
+                                            const std::vector<Points3f>& superpoints, const std::vector<float>& radii) const {
+    validate(dense, tree);
+    if (superpoints.size() != radii.size()) {
+      throw invalid_argument("FpfhDescriptor::compute_levels: " + std::to_string(superpoints.size()) + " levels but " +
+                             std::to_string(radii.size()) + " radii");
+    }
+    detail::LazyNormals normal_of(tree, normals);
+    detail::SpfhCache cache;  // reused while consecutive levels share a radius
+    std::vector<DescriptorSet> out;
+    out.reserve(superpoints.size());
+    for (std::size_t l = 0; l < superpoints.size(); ++l) {
+      out.push_back(compute_level(tree, normal_of, cache, superpoints[l], radii[l]));
+    }
+    return out;
+  }
+
+ private:
+  void validate(const Points3f& dense, const KdTree3f& tree) const {
     if (dense.cols() != tree.size()) {
       throw invalid_argument("FpfhDescriptor: the tree holds " + std::to_string(tree.size()) +
                              " points but the dense cloud " + std::to_string(dense.cols()));
     }
-    require_finite_cloud(superpoints, 1, "FpfhDescriptor (superpoints)");
     require_valid_neighbourhood(normals.neighbourhood, "FpfhDescriptor (normals)");
     if (!normals.viewpoint.allFinite()) throw invalid_argument("FpfhDescriptor: viewpoint is not finite");
     if (min_neighbours == 0) throw invalid_argument("FpfhDescriptor: min_neighbours must be >= 1");
     uncertainty.validate();
+  }
+
+  DescriptorSet compute_level(const KdTree3f& tree, detail::LazyNormals& normal_of, detail::SpfhCache& cache,
+                              const Points3f& superpoints, float radius) const {
+    require_finite_cloud(superpoints, 1, "FpfhDescriptor (superpoints)");
     FpfhOptions options;
     options.neighbourhood = {radius, max_neighbours};
     options.min_neighbours = min_neighbours;
     options.l2_normalize = l2_normalize;
     detail::require_fpfh_options(options, "FpfhDescriptor");
-
-    const Points3f query_normals = estimate_normals_at(tree, superpoints, normals);
-    detail::LazyNormals normal_of(tree, normals);
+    Points3f query_normals(3, superpoints.cols());
+    for (Eigen::Index j = 0; j < superpoints.cols(); ++j) query_normals.col(j) = normal_of.at(superpoints.col(j));
     std::vector<FpfhQueryInfo> info;
     DescriptorSet result;
-    result.descriptors = detail::fpfh_engine(tree, normal_of, superpoints, query_normals, options, &info);
+    result.descriptors = detail::fpfh_engine(tree, normal_of, superpoints, query_normals, options, &info, cache);
     result.uncertainty.resize(superpoints.cols());
     for (Eigen::Index j = 0; j < superpoints.cols(); ++j) {
       const FpfhQueryInfo& qi = info[static_cast<std::size_t>(j)];

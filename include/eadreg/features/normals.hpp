@@ -9,10 +9,12 @@
 // KDTreeSearchParamRadius with cap 0. Normals are the eigenvector of the
 // smallest covariance eigenvalue, flipped to face the viewpoint (the sensor,
 // at the origin of the scan frame by default). See docs/detector.md.
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Eigenvalues>
@@ -49,8 +51,26 @@ struct LocalShape {
 
 namespace detail {
 
-/// Gathers the neighbourhood of `query` into idx/d2 (squared distances),
-/// nearest first. Returns the count.
+// Keeps the `cap` nearest of n entries (ties by lower index; cap 0 keeps
+// all). The survivors keep no particular order.
+inline std::size_t keep_nearest(std::vector<std::uint32_t>& idx, std::vector<float>& d2, std::size_t n, std::size_t cap) {
+  if (cap > 0 && n > cap) {
+    std::vector<std::pair<float, std::uint32_t>> order(n);
+    for (std::size_t i = 0; i < n; ++i) order[i] = {d2[i], idx[i]};
+    std::nth_element(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(cap - 1), order.end());
+    for (std::size_t i = 0; i < cap; ++i) {
+      d2[i] = order[i].first;
+      idx[i] = order[i].second;
+    }
+    n = cap;
+  }
+  idx.resize(n);
+  d2.resize(n);
+  return n;
+}
+
+/// Gathers the neighbourhood of `query` through the k-d tree into idx/d2
+/// (squared distances), nearest first. Returns the count.
 inline std::size_t gather_neighbourhood(const KdTree3f& tree, const Eigen::Vector3f& query,
                                         const Neighbourhood& neighbourhood, std::vector<std::uint32_t>& idx,
                                         std::vector<float>& d2) {
@@ -75,6 +95,88 @@ inline std::size_t gather_neighbourhood(const KdTree3f& tree, const Eigen::Vecto
   return within.size();
 }
 
+// Fixed-radius neighbourhoods for many queries: a spatial hash of cubic
+// cells (edge = the radius) with the points counting-sorted by bucket, so a
+// query scans the buckets of its 27 surrounding cells. Colliding cells only
+// add candidates (the distance test removes them). It returns the same set
+// as the k-d tree's radius search (same strict test on the same float
+// squared distance) in a deterministic bucket order, several times faster
+// for the batches of normals and FPFH.
+class SpatialHash {
+ public:
+  SpatialHash(const Points3f& points, float cell) : cell_(cell), inv_cell_(1.0f / cell) {
+    const std::size_t n = static_cast<std::size_t>(points.cols());
+    std::size_t buckets = 64;
+    while (buckets < 2 * n) buckets *= 2;
+    mask_ = buckets - 1;
+    std::vector<std::uint32_t> bucket_of(n);
+    start_.assign(buckets + 1, 0);
+    for (std::size_t i = 0; i < n; ++i) {
+      bucket_of[i] = bucket(cell_of(points(0, static_cast<Eigen::Index>(i))), cell_of(points(1, static_cast<Eigen::Index>(i))),
+                            cell_of(points(2, static_cast<Eigen::Index>(i))));
+      ++start_[bucket_of[i] + 1];
+    }
+    for (std::size_t b = 0; b < buckets; ++b) start_[b + 1] += start_[b];
+    std::vector<std::uint32_t> fill(start_.begin(), start_.end() - 1);
+    order_.resize(n);
+    xyz_.resize(3 * n);
+    for (std::size_t i = 0; i < n; ++i) order_[fill[bucket_of[i]]++] = static_cast<std::uint32_t>(i);
+    for (std::size_t j = 0; j < n; ++j) {
+      for (int a = 0; a < 3; ++a) xyz_[3 * j + static_cast<std::size_t>(a)] = points(a, order_[j]);
+    }
+  }
+
+  float cell() const { return cell_; }
+
+  /// Neighbourhood of `query` (radius <= cell), in bucket order.
+  std::size_t gather(const Eigen::Vector3f& query, const Neighbourhood& neighbourhood, std::vector<std::uint32_t>& idx,
+                     std::vector<float>& d2) const {
+    const float r2 = neighbourhood.radius * neighbourhood.radius;
+    idx.clear();
+    d2.clear();
+    const std::int64_t cx = cell_of(query.x()), cy = cell_of(query.y()), cz = cell_of(query.z());
+    std::uint32_t seen[27];
+    int seen_count = 0;
+    for (std::int64_t dx = -1; dx <= 1; ++dx) {
+      for (std::int64_t dy = -1; dy <= 1; ++dy) {
+        for (std::int64_t dz = -1; dz <= 1; ++dz) {
+          const std::uint32_t b = bucket(cx + dx, cy + dy, cz + dz);
+          if (start_[b] == start_[b + 1]) continue;  // most cells around a surface are empty
+          bool repeated = false;
+          for (int s = 0; s < seen_count; ++s) repeated = repeated || seen[s] == b;
+          if (repeated) continue;
+          seen[seen_count++] = b;
+          for (std::uint32_t j = start_[b]; j < start_[b + 1]; ++j) {
+            const float ex = xyz_[3 * j] - query.x(), ey = xyz_[3 * j + 1] - query.y(), ez = xyz_[3 * j + 2] - query.z();
+            const float dist = ex * ex + ey * ey + ez * ez;
+            if (dist < r2) {
+              idx.push_back(order_[j]);
+              d2.push_back(dist);
+            }
+          }
+        }
+      }
+    }
+    return keep_nearest(idx, d2, idx.size(), neighbourhood.max_neighbours);
+  }
+
+ private:
+  std::int64_t cell_of(float v) const {
+    const double c = std::floor(static_cast<double>(v) * static_cast<double>(inv_cell_));
+    return static_cast<std::int64_t>(std::clamp(c, -1e15, 1e15));
+  }
+  std::uint32_t bucket(std::int64_t x, std::int64_t y, std::int64_t z) const {
+    const std::uint64_t h = static_cast<std::uint64_t>(x) * 73856093u ^ static_cast<std::uint64_t>(y) * 19349663u ^
+                            static_cast<std::uint64_t>(z) * 83492791u;
+    return static_cast<std::uint32_t>((h ^ (h >> 29)) & mask_);
+  }
+
+  float cell_, inv_cell_;
+  std::uint64_t mask_ = 0;
+  std::vector<std::uint32_t> start_, order_;
+  std::vector<float> xyz_;
+};
+
 inline Eigen::Vector3f towards_viewpoint(const Eigen::Vector3f& at, const Eigen::Vector3f& viewpoint) {
   const Eigen::Vector3f v = viewpoint - at;
   const float n = v.norm();
@@ -93,18 +195,31 @@ inline LocalShape local_shape(const Points3f& points, const std::uint32_t* idx, 
     shape.normal = detail::towards_viewpoint(at, viewpoint);
     return shape;
   }
-  // Centre first, in double: at 70 m range the raw second moments would
-  // cancel catastrophically in float.
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (std::size_t j = 0; j < n; ++j) mean += points.col(idx[j]).cast<double>();
-  mean /= static_cast<double>(n);
-  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  // One pass of sums relative to `at`, in double: the offsets are at most a
+  // radius, so nothing cancels even at 70 m range.
+  const double ax = at.x(), ay = at.y(), az = at.z();
+  double sx = 0, sy = 0, sz = 0, sxx = 0, sxy = 0, sxz = 0, syy = 0, syz = 0, szz = 0;
   for (std::size_t j = 0; j < n; ++j) {
-    const Eigen::Vector3d d = points.col(idx[j]).cast<double>() - mean;
-    cov.selfadjointView<Eigen::Lower>().rankUpdate(d);
+    const double x = points(0, idx[j]) - ax, y = points(1, idx[j]) - ay, z = points(2, idx[j]) - az;
+    sx += x;
+    sy += y;
+    sz += z;
+    sxx += x * x;
+    sxy += x * y;
+    sxz += x * z;
+    syy += y * y;
+    syz += y * z;
+    szz += z * z;
   }
-  cov = cov.selfadjointView<Eigen::Lower>();
-  cov /= static_cast<double>(n);
+  const double inv = 1.0 / static_cast<double>(n);
+  const double mx = sx * inv, my = sy * inv, mz = sz * inv;
+  Eigen::Matrix3d cov;
+  cov(0, 0) = sxx * inv - mx * mx;
+  cov(1, 1) = syy * inv - my * my;
+  cov(2, 2) = szz * inv - mz * mz;
+  cov(0, 1) = cov(1, 0) = sxy * inv - mx * my;
+  cov(0, 2) = cov(2, 0) = sxz * inv - mx * mz;
+  cov(1, 2) = cov(2, 1) = syz * inv - my * mz;
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
   solver.computeDirect(cov);
   Eigen::Vector3d normal = solver.eigenvectors().col(0);
@@ -148,6 +263,7 @@ inline Points3f estimate_normals_at(const KdTree3f& tree, const Points3f& querie
   if (!options.viewpoint.allFinite()) throw invalid_argument("estimate_normals_at: viewpoint is not finite");
   if (threads < 1) throw invalid_argument("estimate_normals_at: threads must be >= 1, found " + std::to_string(threads));
   Points3f normals(3, queries.cols());
+  const detail::SpatialHash hash(tree.points(), options.neighbourhood.radius);
 #ifdef _OPENMP
 #pragma omp parallel num_threads(threads)
 #endif
@@ -159,7 +275,7 @@ inline Points3f estimate_normals_at(const KdTree3f& tree, const Points3f& querie
 #endif
     for (Eigen::Index i = 0; i < queries.cols(); ++i) {
       const Eigen::Vector3f q = queries.col(i);
-      const std::size_t n = detail::gather_neighbourhood(tree, q, options.neighbourhood, idx, d2);
+      const std::size_t n = hash.gather(q, options.neighbourhood, idx, d2);
       normals.col(i) = local_shape(tree.points(), idx.data(), n, q, options.viewpoint).normal;
     }
   }
