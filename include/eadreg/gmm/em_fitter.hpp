@@ -97,8 +97,9 @@ constexpr double kLog2Pi = 1.8378770664093454836;  // log(2π)
 
 /// Cholesky factors of a mixture, prepared once per E-step.
 struct GmmFactors {
-  std::vector<Eigen::Matrix3d> lower;  // Σ_j = L Lᵀ
-  Eigen::VectorXd log_norm;            // log π_j − ½(3 log 2π + log det Σ_j)
+  std::vector<Eigen::Matrix3d> lower;          // Σ_j = L Lᵀ
+  std::vector<Eigen::Matrix3d> inverse_lower;  // L⁻¹, so (x−μ)ᵀΣ⁻¹(x−μ) = ‖L⁻¹x − L⁻¹μ‖²
+  Eigen::VectorXd log_norm;                    // log π_j − ½(3 log 2π + log det Σ_j)
 };
 
 /// Factorises Σ; when LLT fails (a cluster so flat that rounding beats
@@ -139,6 +140,7 @@ inline GmmFactors factorise_mixture(GaussianMixture& mixture, double reg_covar, 
   const Eigen::Index J = mixture.size();
   GmmFactors f;
   f.lower.resize(static_cast<std::size_t>(J));
+  f.inverse_lower.resize(static_cast<std::size_t>(J));
   f.log_norm.resize(J);
   for (Eigen::Index j = 0; j < J; ++j) {
     bool repaired = false;
@@ -149,30 +151,69 @@ inline GmmFactors factorise_mixture(GaussianMixture& mixture, double reg_covar, 
                              "coordinates too large for double precision?)");
     }
     if (repaired) ++mixture.covariance_repairs;
+    f.inverse_lower[static_cast<std::size_t>(j)] =
+        f.lower[static_cast<std::size_t>(j)].triangularView<Eigen::Lower>().solve(Eigen::Matrix3d::Identity());
     const double log_det = 2.0 * f.lower[static_cast<std::size_t>(j)].diagonal().array().log().sum();
     f.log_norm(j) = std::log(mixture.weights(j)) - 0.5 * (3.0 * kLog2Pi + log_det);
   }
   return f;
 }
 
-/// E-step: fills R (J x N) with responsibilities and returns per-point
-/// log-densities. Vectorised per component: one triangular solve on 3xN.
-inline Eigen::VectorXd e_step(const GaussianMixture& mixture, const GmmFactors& f, const Points3d& X,
+/// Points as N x 3 (column-major): each coordinate is contiguous, so the
+/// per-component loops below are plain vectorised array operations.
+using PointRows = Eigen::Matrix<double, Eigen::Dynamic, 3>;
+
+/// E-step: fills R (N x J, scikit-learn's layout) with responsibilities and
+/// returns per-point log-densities. Mahalanobis terms are ‖L⁻¹(x − μ)‖² with
+/// L⁻¹ lower triangular, written out per coordinate.
+inline Eigen::VectorXd e_step(const GaussianMixture& mixture, const GmmFactors& f, const PointRows& X,
                               Eigen::MatrixXd& R) {
-  const Eigen::Index J = mixture.size(), N = X.cols();
-  R.resize(J, N);
-  Points3d diff(3, N);
+  const Eigen::Index J = mixture.size(), N = X.rows();
+  R.resize(N, J);
   for (Eigen::Index j = 0; j < J; ++j) {
-    diff = X.colwise() - mixture.means.col(j);
-    f.lower[static_cast<std::size_t>(j)].triangularView<Eigen::Lower>().solveInPlace(diff);
-    R.row(j) = (-0.5 * diff.colwise().squaredNorm().array() + f.log_norm(j)).matrix();
+    const Eigen::Matrix3d& P = f.inverse_lower[static_cast<std::size_t>(j)];
+    const auto dx = X.col(0).array() - mixture.means(0, j);
+    const auto dy = X.col(1).array() - mixture.means(1, j);
+    const auto dz = X.col(2).array() - mixture.means(2, j);
+    R.col(j) = (f.log_norm(j) - 0.5 * ((P(0, 0) * dx).square() + (P(1, 0) * dx + P(1, 1) * dy).square() +
+                                       (P(2, 0) * dx + P(2, 1) * dy + P(2, 2) * dz).square()))
+                   .matrix();
   }
-  // log-sum-exp over components, per point.
-  const Eigen::RowVectorXd peak = R.colwise().maxCoeff();
-  R = (R.rowwise() - peak).array().exp().matrix();
-  const Eigen::RowVectorXd total = R.colwise().sum();
-  R.array().rowwise() /= total.array();
-  return (peak.array() + total.array().log()).transpose().matrix();
+  // log-sum-exp over components, per point, in place. exp() dominates the
+  // cost, so it runs only on terms that can matter: below exp(-40) ≈ 4e-18 of
+  // the peak term a responsibility is set to 0 (each such term is under half
+  // an ulp of the sum, whose peak term is 1).
+  const Eigen::VectorXd peak = R.rowwise().maxCoeff();
+  R.colwise() -= peak;
+  const Eigen::Index entries = R.size();
+  std::vector<double> kept_values(static_cast<std::size_t>(entries));
+  std::vector<Eigen::Index> kept_at(static_cast<std::size_t>(entries));
+  double* r = R.data();
+  Eigen::Index kept = 0;
+  for (Eigen::Index e = 0; e < entries; ++e) {  // branch-free compaction
+    kept_values[static_cast<std::size_t>(kept)] = r[e];
+    kept_at[static_cast<std::size_t>(kept)] = e;
+    kept += r[e] > -40.0 ? 1 : 0;
+    r[e] = 0.0;
+  }
+  Eigen::Map<Eigen::ArrayXd> values(kept_values.data(), kept);
+  values = values.exp();
+  for (Eigen::Index i = 0; i < kept; ++i) r[kept_at[static_cast<std::size_t>(i)]] = values(i);
+  const Eigen::VectorXd total = R.rowwise().sum();
+  R.array().colwise() *= total.array().inverse();
+  return (peak.array() + total.array().log()).matrix();
+}
+
+/// Labels = argmax per row of R (N x J), lowest id on ties.
+inline std::vector<int> argmax_labels(const Eigen::MatrixXd& R) {
+  std::vector<int> labels(static_cast<std::size_t>(R.rows()));
+  for (Eigen::Index n = 0; n < R.rows(); ++n) {
+    Eigen::Index best = 0;
+    for (Eigen::Index j = 1; j < R.cols(); ++j)
+      if (R(n, j) > R(n, best)) best = j;
+    labels[static_cast<std::size_t>(n)] = static_cast<int>(best);
+  }
+  return labels;
 }
 
 inline double weighted_mean(const Eigen::VectorXd& values, const Eigen::VectorXd& w, double w_sum) {
@@ -276,14 +317,11 @@ inline GmmEvaluation evaluate_mixture(const GaussianMixture& mixture, const Poin
   GaussianMixture copy = mixture;  // factorisation may add jitter; never alter the caller's mixture
   const detail::GmmFactors f = detail::factorise_mixture(copy, 0.0, "evaluate_mixture");
   GmmEvaluation out;
-  out.log_density = detail::e_step(copy, f, points.cast<double>(), out.responsibilities);
+  Eigen::MatrixXd R;
+  out.log_density = detail::e_step(copy, f, points.cast<double>().transpose(), R);
   out.mean_log_likelihood = detail::weighted_mean(out.log_density, w, w.sum());
-  out.labels.resize(static_cast<std::size_t>(points.cols()));
-  for (Eigen::Index n = 0; n < points.cols(); ++n) {
-    Eigen::Index best = 0;
-    out.responsibilities.col(n).maxCoeff(&best);
-    out.labels[static_cast<std::size_t>(n)] = static_cast<int>(best);
-  }
+  out.labels = detail::argmax_labels(R);
+  out.responsibilities = R.transpose();
   return out;
 }
 
@@ -362,27 +400,28 @@ class GmmEmFitter {
                                                 : detail::kmeanspp_seeds(X, w, J, o.seed);
       for (Eigen::Index j = 0; j < J; ++j) seeds.col(j) = X.col(ids[static_cast<std::size_t>(j)]);
     }
-    Eigen::MatrixXd R = Eigen::MatrixXd::Zero(J, N);
+    Eigen::MatrixXd R = Eigen::MatrixXd::Zero(N, J);  // N x J inside, like scikit-learn
     Eigen::VectorXd badness(N);  // how badly each point is explained, for re-seeding
     for (Eigen::Index n = 0; n < N; ++n) {
       Eigen::Index best = 0;
       badness(n) = (seeds.colwise() - X.col(n)).colwise().squaredNorm().minCoeff(&best);
-      R(best, n) = 1.0;
+      R(n, best) = 1.0;
     }
+    const detail::PointRows Xr = X.transpose();
 
     GmmFit out;
     GaussianMixture& mix = out.mixture;
     int reseeds_left = o.max_reseeds;
-    m_step(X, w, w_sum, R, badness, mix, reseeds_left);
+    m_step(Xr, w, w_sum, R, badness, mix, reseeds_left);
 
     double lower_bound = -std::numeric_limits<double>::infinity();
     Eigen::VectorXd log_density;
     for (int iter = 1; iter <= o.max_iter; ++iter) {
       const double previous = lower_bound;
       const detail::GmmFactors f = detail::factorise_mixture(mix, o.reg_covar, what);
-      log_density = detail::e_step(mix, f, X, R);
+      log_density = detail::e_step(mix, f, Xr, R);
       lower_bound = detail::weighted_mean(log_density, w, w_sum);
-      const bool structure_changed = m_step(X, w, w_sum, R, -log_density, mix, reseeds_left);
+      const bool structure_changed = m_step(Xr, w, w_sum, R, -log_density, mix, reseeds_left);
       mix.iterations = iter;
       if (std::abs(lower_bound - previous) < o.tol) {
         mix.converged = true;
@@ -393,35 +432,41 @@ class GmmEmFitter {
     }
     // Final E-step on the final parameters (scikit-learn's score and labels).
     const detail::GmmFactors f = detail::factorise_mixture(mix, o.reg_covar, what);
-    log_density = detail::e_step(mix, f, X, out.responsibilities);
+    log_density = detail::e_step(mix, f, Xr, R);
     mix.log_likelihood = detail::weighted_mean(log_density, w, w_sum);
-    out.labels.resize(static_cast<std::size_t>(N));
-    for (Eigen::Index n = 0; n < N; ++n) {
-      Eigen::Index best = 0;
-      out.responsibilities.col(n).maxCoeff(&best);
-      out.labels[static_cast<std::size_t>(n)] = static_cast<int>(best);
-    }
+    out.labels = detail::argmax_labels(R);
+    out.responsibilities = R.transpose();
     return out;
   }
 
-  /// M-step from responsibilities R (J x N). Empty components are re-seeded
+  /// M-step from responsibilities R (N x J). Empty components are re-seeded
   /// on the points with the largest `badness` (negative log-density, or
   /// squared distance to the nearest seed at init) or dropped. Returns true
   /// when it re-seeded or dropped a component.
-  bool m_step(const Points3d& X, const Eigen::VectorXd& w, double w_sum, const Eigen::MatrixXd& R,
+  bool m_step(const detail::PointRows& X, const Eigen::VectorXd& w, double w_sum, const Eigen::MatrixXd& R,
               const Eigen::VectorXd& badness, GaussianMixture& mix, int& reseeds_left) const {
     const GmmOptions& o = options;
-    const Eigen::Index J = R.rows(), N = X.cols();
-    const Eigen::MatrixXd WR = R.array().rowwise() * w.transpose().array();
-    const Eigen::VectorXd mass = WR.rowwise().sum();
+    const Eigen::Index J = R.cols(), N = X.rows();
+    const Eigen::MatrixXd WR = R.array().colwise() * w.array();
+    const Eigen::VectorXd mass = WR.colwise().sum().transpose();
     // scikit-learn adds 10·eps to every mass so that an empty component cannot divide by zero.
     const Eigen::VectorXd nk = mass.array() + 10.0 * std::numeric_limits<double>::epsilon();
-    mix.means = ((X * WR.transpose()).array().rowwise() / nk.transpose().array()).matrix();
+    mix.means.resize(3, J);
     mix.covariances.resize(static_cast<std::size_t>(J));
-    Points3d diff(3, N);
     for (Eigen::Index j = 0; j < J; ++j) {
-      diff = X.colwise() - mix.means.col(j);
-      Eigen::Matrix3d cov = (diff.array().rowwise() * WR.row(j).array()).matrix() * diff.transpose() / nk(j);
+      const auto r = WR.col(j).array();
+      for (int a = 0; a < 3; ++a) mix.means(a, j) = (r * X.col(a).array()).sum() / nk(j);
+      const auto dx = X.col(0).array() - mix.means(0, j);
+      const auto dy = X.col(1).array() - mix.means(1, j);
+      const auto dz = X.col(2).array() - mix.means(2, j);
+      Eigen::Matrix3d cov;
+      cov(0, 0) = (r * dx * dx).sum();
+      cov(0, 1) = cov(1, 0) = (r * dx * dy).sum();
+      cov(0, 2) = cov(2, 0) = (r * dx * dz).sum();
+      cov(1, 1) = (r * dy * dy).sum();
+      cov(1, 2) = cov(2, 1) = (r * dy * dz).sum();
+      cov(2, 2) = (r * dz * dz).sum();
+      cov /= nk(j);
       cov.diagonal().array() += o.reg_covar;
       mix.covariances[static_cast<std::size_t>(j)] = cov;
     }
@@ -447,7 +492,7 @@ class GmmEmFitter {
         }
         if (worst >= 0) {
           used[static_cast<std::size_t>(worst)] = 1;
-          mix.means.col(j) = X.col(worst);
+          mix.means.col(j) = X.row(worst).transpose();
           mix.covariances[static_cast<std::size_t>(j)] = shared;
           mix.weights(j) = w(worst) / w_sum;  // one point's share
           --reseeds_left;
