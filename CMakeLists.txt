@@ -11,6 +11,7 @@ endif()
 option(EADREG_BUILD_TESTS "Build the Catch2 tests" ${EADREG_TOP_LEVEL})
 option(EADREG_BUILD_EXAMPLES "Build the examples and the eadreg CLI" ${EADREG_TOP_LEVEL})
 option(EADREG_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${EADREG_TOP_LEVEL})
+option(EADREG_NATIVE "Compile eadreg's own programs (CLI, benchmarks) with -march=native" ${EADREG_TOP_LEVEL})
 option(EADREG_WERROR "Treat warnings as errors in eadreg's own targets" OFF)
 
 # Release by default for our own builds only; a consumer's build type is theirs.
@@ -52,6 +53,12 @@ endif()
 set(EADREG_WARNINGS -Wall -Wextra -Wpedantic)
 if(EADREG_WERROR)
   list(APPEND EADREG_WARNINGS -Werror)
+endif()
+set(EADREG_PROGRAM_FLAGS "")
+if(EADREG_NATIVE)
+  # GCC 12 reports a false maybe-uninitialized inside avx512fintrin.h when
+  # Eigen is compiled for AVX-512; it is not in eadreg's code.
+  set(EADREG_PROGRAM_FLAGS -march=native -Wno-maybe-uninitialized)
 endif()
 set(EADREG_PYTHON /usr/bin/python3 CACHE FILEPATH "Python with numpy, torch, open3d and sklearn (Debian's)")
 

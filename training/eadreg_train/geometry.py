@@ -32,7 +32,7 @@ def transform_loss(R_est, t_est, R_gt, t_gt, alpha):
     return (l_trans + alpha * l_rot).mean()
 
 
-def sinkhorn_plan(src_gt, tgt, epsilon=0.05, iterations=30, scale=1.0):
+def sinkhorn_plan(src_gt, tgt, epsilon=0.05, iterations=10, scale=1.0):
     """Entropic optimal transport between GT-warped source points (B,N,3) and
     target points (B,M,3) with a dustbin row/column so that points without a
     counterpart can stay unmatched. Returns the (B,N,M) plan scaled so each

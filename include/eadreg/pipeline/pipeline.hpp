@@ -68,6 +68,39 @@ struct CloudFeatures {
   double preprocess_ms = 0, detector_ms = 0, descriptor_ms = 0;
 };
 
+/// Preprocessing, superpoints and descriptors of one cloud: the part of the
+/// pipeline that needs no model. `eadreg dump` exports exactly this.
+template <class Sampler, class Detector, class Descriptor>
+CloudFeatures describe_cloud(const Points3f& raw, std::uint64_t seed, const Sampler& sampler, const Detector& detector,
+                             const Descriptor& descriptor, const PipelineOptions& options) {
+  using clock = std::chrono::steady_clock;
+  const auto ms = [](clock::time_point a, clock::time_point b) {
+    return std::chrono::duration<double, std::milli>(b - a).count();
+  };
+  CloudFeatures f;
+  auto t0 = clock::now();
+  PreprocessResult pre = sampler(raw, seed);
+  f.dense = std::move(pre.points);
+  f.voxels = pre.voxels;
+  f.dense_tree = std::make_unique<KdTree3f>(f.dense);
+  auto t1 = clock::now();
+  f.preprocess_ms = ms(t0, t1);
+  if (f.voxels < static_cast<Eigen::Index>(options.min_points)) return f;
+  std::vector<SuperpointLevel> levels = detector(f.dense);
+  auto t2 = clock::now();
+  f.levels.resize(levels.size());
+  for (std::size_t l = 0; l < levels.size(); ++l) {
+    const float radius = options.descriptor_radii.at(std::min(l, options.descriptor_radii.size() - 1));
+    DescriptorSet d = descriptor.compute(f.dense, *f.dense_tree, levels[l].points, radius);
+    f.levels[l].points = std::move(levels[l].points);
+    f.levels[l].descriptors = std::move(d.descriptors);
+    f.levels[l].uncertainties = std::move(d.uncertainty);
+  }
+  f.detector_ms = ms(t1, t2);
+  f.descriptor_ms = ms(t2, clock::now());
+  return f;
+}
+
 namespace detail {
 template <class T, class = void>
 struct has_gmm_fitter : std::false_type {};
@@ -107,30 +140,7 @@ class Pipeline {
 
   /// Preprocessing, superpoints and descriptors of one cloud (no pairing).
   CloudFeatures describe(const Points3f& raw, std::uint64_t seed) const {
-    using clock = std::chrono::steady_clock;
-    CloudFeatures f;
-    auto t0 = clock::now();
-    PreprocessResult pre = sampler(raw, seed);
-    f.dense = std::move(pre.points);
-    f.voxels = pre.voxels;
-    f.dense_tree = std::make_unique<KdTree3f>(f.dense);
-    auto t1 = clock::now();
-    if (f.voxels < static_cast<Eigen::Index>(options.min_points)) return f;
-    std::vector<SuperpointLevel> levels = detector(f.dense);
-    auto t2 = clock::now();
-    f.levels.resize(levels.size());
-    for (std::size_t l = 0; l < levels.size(); ++l) {
-      const float radius = options.descriptor_radii.at(std::min(l, options.descriptor_radii.size() - 1));
-      DescriptorSet d = descriptor.compute(f.dense, *f.dense_tree, levels[l].points, radius);
-      f.levels[l].points = std::move(levels[l].points);
-      f.levels[l].descriptors = std::move(d.descriptors);
-      f.levels[l].uncertainties = std::move(d.uncertainty);
-    }
-    auto t3 = clock::now();
-    f.preprocess_ms = ms(t0, t1);
-    f.detector_ms = ms(t1, t2);
-    f.descriptor_ms = ms(t2, t3);
-    return f;
+    return describe_cloud(raw, seed, sampler, detector, descriptor, options);
   }
 
   /// Registers `source` to `target`: the result's T_target_source maps

@@ -1,0 +1,93 @@
+#pragma once
+// Minimal command-line parsing for the eadreg tool: positional arguments and
+// --name value / --flag options, with errors that say what was expected.
+#include <map>
+#include <set>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace eadreg::cli {
+
+/// Thrown for a bad command line; main() prints it with the usage and exits 2.
+class usage_error : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+class Args {
+ public:
+  /// `valued` options take a value; `flags` take none. Anything else is an error.
+  Args(const std::vector<std::string>& argv, const std::set<std::string>& valued, const std::set<std::string>& flags) {
+    for (std::size_t i = 0; i < argv.size(); ++i) {
+      const std::string& a = argv[i];
+      if (a.size() > 2 && a.compare(0, 2, "--") == 0) {
+        const std::string name = a.substr(2);
+        if (flags.count(name)) {
+          flags_.insert(name);
+        } else if (valued.count(name)) {
+          if (i + 1 >= argv.size()) throw usage_error("option --" + name + " needs a value");
+          values_[name] = argv[++i];
+        } else {
+          throw usage_error("unknown option " + a);
+        }
+      } else {
+        positional_.push_back(a);
+      }
+    }
+  }
+
+  const std::vector<std::string>& positional() const { return positional_; }
+  bool flag(const std::string& name) const { return flags_.count(name) > 0; }
+  bool has(const std::string& name) const { return values_.count(name) > 0; }
+
+  std::string get(const std::string& name, const std::string& fallback) const {
+    const auto it = values_.find(name);
+    return it == values_.end() ? fallback : it->second;
+  }
+  std::string require(const std::string& name) const {
+    const auto it = values_.find(name);
+    if (it == values_.end()) throw usage_error("missing required option --" + name);
+    return it->second;
+  }
+  long long integer(const std::string& name, long long fallback, long long min, long long max) const {
+    if (!has(name)) return fallback;
+    const std::string& text = values_.at(name);
+    std::size_t used = 0;
+    long long v = 0;
+    try {
+      v = std::stoll(text, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != text.size() || text.empty()) throw usage_error("--" + name + ": expected an integer, found '" + text + "'");
+    if (v < min || v > max) {
+      throw usage_error("--" + name + ": expected a value in [" + std::to_string(min) + ", " + std::to_string(max) +
+                        "], found " + text);
+    }
+    return v;
+  }
+  double real(const std::string& name, double fallback, double min, double max) const {
+    if (!has(name)) return fallback;
+    const std::string& text = values_.at(name);
+    std::size_t used = 0;
+    double v = 0;
+    try {
+      v = std::stod(text, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != text.size() || text.empty() || !(v >= min && v <= max)) {
+      throw usage_error("--" + name + ": expected a number in [" + std::to_string(min) + ", " + std::to_string(max) +
+                        "], found '" + text + "'");
+    }
+    return v;
+  }
+
+ private:
+  std::vector<std::string> positional_;
+  std::map<std::string, std::string> values_;
+  std::set<std::string> flags_;
+};
+
+}  // namespace eadreg::cli

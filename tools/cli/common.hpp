@@ -1,0 +1,106 @@
+#pragma once
+// Shared by the eadreg subcommands: model lookup, presets and ablation
+// options, and the list of pairs to evaluate or dump.
+#include <cstdio>
+#include <cstdlib>
+#include <set>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <eadreg/io/kitti_dataset.hpp>
+#include <eadreg/io/point_cloud_file.hpp>
+#include <eadreg/pipeline/model.hpp>
+#include <eadreg/pipeline/presets.hpp>
+
+#include "args.hpp"
+
+namespace eadreg::cli {
+
+/// Options every registering subcommand accepts.
+inline const std::set<std::string>& pipeline_valued_options() {
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed"};
+  return o;
+}
+inline const std::set<std::string>& pipeline_flags() {
+  static const std::set<std::string> f{"only-coarse", "no-gmm"};
+  return f;
+}
+
+/// --weights, else $EADREG_MODEL, else the model next to the binary's
+/// install prefix, else the source tree's models/ (for a build tree).
+inline std::string resolve_model_path(const Args& args) {
+  if (args.has("weights")) return args.get("weights", "");
+  if (const char* env = std::getenv("EADREG_MODEL")) return env;
+  for (const std::string& candidate : {std::string(EADREG_INSTALLED_MODEL), std::string(EADREG_SOURCE_MODEL)}) {
+    if (std::ifstream(candidate).good()) return candidate;
+  }
+  throw usage_error("no model found: pass --weights FILE or set EADREG_MODEL (looked in " +
+                    std::string(EADREG_INSTALLED_MODEL) + " and " + std::string(EADREG_SOURCE_MODEL) + ")");
+}
+
+inline PipelineOptions pipeline_options(const Args& args) {
+  const std::string preset = args.get("preset", "kitti");
+  PipelineOptions o;
+  if (preset == "kitti" || preset == "default") {
+    o = presets::kitti();
+  } else if (preset == "paper") {
+    o = presets::paper();
+  } else {
+    throw usage_error("--preset: expected 'kitti' (default) or 'paper', found '" + preset + "'");
+  }
+  o.threads = static_cast<int>(args.integer("threads", 1, 1, 256));
+  o.coarse_k = static_cast<int>(args.integer("K", 0, 1, 64));
+  o.fine_k = static_cast<int>(args.integer("fine-K", 0, 1, 64));
+  o.sampling_steps = static_cast<int>(args.integer("steps", 0, 1, 1000));
+  o.gmm_components = static_cast<int>(args.integer("clusters", 8, 1, 256));
+  o.seed = static_cast<std::uint64_t>(args.integer("seed", 0, 0, (1LL << 62)));
+  o.only_coarse = args.flag("only-coarse");
+  o.use_gmm = !args.flag("no-gmm");
+  return o;
+}
+
+/// A pair to process: scan paths and ground truth.
+struct PairJob {
+  std::size_t source = 0, target = 0;
+  std::string source_path, target_path;
+  Transform T_target_source = Transform::Identity();
+};
+
+/// DIR/NNNNNN.bin, .ply or .pcd, whichever exists.
+inline std::string find_scan(const std::string& dir, std::size_t frame) {
+  char stem[32];
+  std::snprintf(stem, sizeof stem, "%06zu", frame);
+  for (const char* ext : {".bin", ".ply", ".pcd"}) {
+    const std::string path = dir + "/" + stem + ext;
+    if (std::ifstream(path).good()) return path;
+  }
+  throw io_error(dir + "/" + stem + ".{bin,ply,pcd}: no scan for frame " + std::to_string(frame));
+}
+
+/// From `--kitti ROOT --seq SS [--interval N]` (pair list under ROOT/pairs
+/// overrides poses where present) or `--pairs FILE --scans DIR`.
+inline std::vector<PairJob> pair_jobs(const Args& args) {
+  std::vector<PairJob> jobs;
+  if (args.has("kitti")) {
+    if (args.has("pairs") || args.has("scans")) throw usage_error("use either --kitti/--seq or --pairs/--scans, not both");
+    const io::KittiSequence seq(args.get("kitti", ""), args.get("seq", "00"));
+    const auto interval = static_cast<std::size_t>(args.integer("interval", 10, 1, 100000));
+    std::vector<io::FramePair> listed;
+    if (std::ifstream(seq.pair_list_path()).good()) listed = io::read_pair_list(seq.pair_list_path());
+    for (const io::FramePair& p : seq.pairs(interval, listed)) {
+      jobs.push_back({p.source, p.target, seq.scan_path(p.source), seq.scan_path(p.target), p.T_target_source});
+    }
+  } else if (args.has("pairs")) {
+    const std::string dir = args.require("scans");
+    for (const io::FramePair& p : io::read_pair_list(args.get("pairs", ""))) {
+      jobs.push_back({p.source, p.target, find_scan(dir, p.source), find_scan(dir, p.target), p.T_target_source});
+    }
+  } else {
+    throw usage_error("give the pairs with --kitti ROOT --seq SS [--interval N], or --pairs FILE --scans DIR");
+  }
+  if (jobs.empty()) throw usage_error("no pairs to process");
+  return jobs;
+}
+
+}  // namespace eadreg::cli

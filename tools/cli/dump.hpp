@@ -1,0 +1,138 @@
+#pragma once
+// `eadreg dump`: exports what training needs, per pair, computed by the C++
+// library so that training and inference cannot drift (docs/dump-format.md):
+// superpoints, descriptors and uncertainties of every level, the BGMM masks
+// of the coarse level, and the ground truth.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <eadreg/core/transform.hpp>
+#include <eadreg/pipeline/pipeline.hpp>
+
+#include "args.hpp"
+#include "common.hpp"
+#include "npy.hpp"
+#include "progress.hpp"
+
+namespace eadreg::cli {
+
+inline std::vector<std::size_t> parse_levels(const std::string& text) {
+  std::vector<std::size_t> levels;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    std::size_t used = 0;
+    long long v = 0;
+    try {
+      v = std::stoll(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != item.size() || v < 1 || v > 1000000) throw usage_error("--levels: expected counts like 256,512,1024, found '" + text + "'");
+    levels.push_back(static_cast<std::size_t>(v));
+  }
+  if (levels.size() < 2) throw usage_error("--levels: need a coarse and at least one fine level");
+  return levels;
+}
+
+/// Rotation about the sensor origin: yaw uniform in [-yaw, yaw], roll and
+/// pitch uniform in [-tilt, tilt] (degrees).
+inline Eigen::Matrix3d random_sensor_rotation(std::mt19937_64& rng, double yaw_deg, double tilt_deg) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const double d2r = 3.14159265358979323846 / 180.0;
+  const double yaw = u(rng) * yaw_deg * d2r, roll = u(rng) * tilt_deg * d2r, pitch = u(rng) * tilt_deg * d2r;
+  return (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()) *
+          Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitX()))
+      .toRotationMatrix();
+}
+
+inline void write_level(const std::string& dir, const std::string& side, const std::string& level, const LevelFeatures& f) {
+  write_npy_columns(dir + "/" + side + "_" + level + "_xyz.npy", f.points);
+  write_npy_columns(dir + "/" + side + "_" + level + "_desc.npy", f.descriptors);
+  write_npy(dir + "/" + side + "_" + level + "_unc.npy", "<f4", {static_cast<std::size_t>(f.uncertainties.size())},
+            f.uncertainties.data(), sizeof(float) * static_cast<std::size_t>(f.uncertainties.size()));
+}
+
+inline void write_mask(const std::string& path, const std::vector<bool>& mask) {
+  std::vector<unsigned char> bytes(mask.begin(), mask.end());
+  write_npy(path, "|u1", {bytes.size()}, bytes.data(), bytes.size());
+}
+
+inline int cmd_dump(const std::vector<std::string>& argv) {
+  const Args args(argv,
+                  {"kitti", "seq", "interval", "pairs", "scans", "out", "levels", "copies", "augment-yaw", "augment-tilt",
+                   "seed", "clusters", "name"},
+                  {});
+  if (!args.positional().empty()) throw usage_error("dump takes no positional argument, found '" + args.positional()[0] + "'");
+  const std::vector<PairJob> jobs = pair_jobs(args);
+  const std::string out = args.require("out");
+  const int copies = static_cast<int>(args.integer("copies", 1, 1, 1000));
+  const double yaw = args.real("augment-yaw", 0.0, 0.0, 180.0);
+  const double tilt = args.real("augment-tilt", 0.0, 0.0, 90.0);
+  const auto seed = static_cast<std::uint64_t>(args.integer("seed", 0, 0, 1LL << 62));
+  const std::string name = args.get("name", "pair");
+  std::vector<std::size_t> levels = parse_levels(args.get("levels", "256,512,1024"));
+
+  PipelineOptions options;
+  options.gmm_components = static_cast<int>(args.integer("clusters", 8, 1, 256));
+  Preprocessor sampler;
+  SuperpointDetector<UniformWeights> detector;
+  detector.sizes = levels;
+  FpfhDescriptor descriptor;
+  BgmmFilter<MeanDistance> filter;
+  filter.fitter.options.components = options.gmm_components;
+
+  std::filesystem::create_directories(out);
+  Progress progress(jobs.size() * static_cast<std::size_t>(copies));
+  std::mt19937_64 rng(seed);
+  std::size_t written = 0, skipped = 0;
+  for (const PairJob& job : jobs) {
+    const auto source = io::read_point_cloud(job.source_path);
+    const auto target = io::read_point_cloud(job.target_path);
+    for (int copy = 0; copy < copies; ++copy) {
+      // Rotating the source about its sensor origin keeps the scan physically
+      // valid; the ground truth absorbs the inverse rotation.
+      Transform R_aug = Transform::Identity();
+      if (yaw > 0.0 || tilt > 0.0) R_aug.topLeftCorner<3, 3>() = random_sensor_rotation(rng, yaw, tilt);
+      const Points3f source_points = transform_points(R_aug, source.xyz);
+      const Transform T_gt = job.T_target_source * inverse_rigid(R_aug);
+      const std::uint64_t pair_seed = rng();
+      const CloudFeatures s = describe_cloud(source_points, pair_seed, sampler, detector, descriptor, options);
+      const CloudFeatures t = describe_cloud(target.xyz, pair_seed + 1, sampler, detector, descriptor, options);
+      if (s.levels.empty() || t.levels.empty()) {
+        ++skipped;
+        progress.advance();
+        continue;
+      }
+      const OutlierFilterResult kept = filter.filter(s.levels[0].points, t.levels[0].points);
+      char leaf[96];
+      std::snprintf(leaf, sizeof leaf, "%s_%06zu_%06zu_%02d", name.c_str(), job.source, job.target, copy);
+      const std::string dir = out + "/" + leaf;
+      std::filesystem::create_directories(dir);
+      std::ofstream level_list(dir + "/levels.txt");
+      for (std::size_t l = 0; l < levels.size(); ++l) {
+        const std::string level = "l" + std::to_string(l);
+        level_list << level << " " << levels[l] << "\n";
+        write_level(dir, "src", level, s.levels[l]);
+        write_level(dir, "tgt", level, t.levels[l]);
+      }
+      write_mask(dir + "/src_l0_keep.npy", kept.source_mask);
+      write_mask(dir + "/tgt_l0_keep.npy", kept.target_mask);
+      const Eigen::Matrix<double, 4, 4, Eigen::RowMajor> T_row = T_gt;
+      write_npy(dir + "/T_target_source.npy", "<f8", {4, 4}, T_row.data(), sizeof(double) * 16);
+      ++written;
+      progress.advance();
+    }
+  }
+  progress.finish();
+  std::fprintf(stderr, "dump: %zu pairs written to %s, %zu skipped (too few points)\n", written, out.c_str(), skipped);
+  return written > 0 ? 0 : 1;
+}
+
+}  // namespace eadreg::cli
