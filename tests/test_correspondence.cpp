@@ -301,3 +301,37 @@ TEST_CASE("feature builders reject bad input", "[features][bad-input]") {
     CHECK_THROWS_AS(fine_features({sp, sd, su}, {tp, td, tu}, Candidates{}), invalid_argument);
   }
 }
+
+TEST_CASE("candidates with duplicate points and descriptors", "[candidates][bad-input]") {
+  // Targets repeated three times: candidates are distinct ids, equally far,
+  // and in descriptor space ties go to the lower id.
+  const Points3f base = random_points(10, 31);
+  Points3f tgt(3, 30);
+  tgt << base, base, base;
+  const Points3f src = base.leftCols(4);
+  const Candidates c = spatial_candidates(src, tgt, 3);
+  for (Eigen::Index i = 0; i < 4; ++i) {
+    std::vector<std::uint32_t> ids = {c.target_indices(0, i), c.target_indices(1, i), c.target_indices(2, i)};
+    std::sort(ids.begin(), ids.end());
+    CHECK(ids == std::vector<std::uint32_t>{static_cast<std::uint32_t>(i), static_cast<std::uint32_t>(i + 10),
+                                            static_cast<std::uint32_t>(i + 20)});
+    CHECK(c.squared_distances.col(i).maxCoeff() == 0.0f);
+  }
+  const Descriptors d = random_descriptors(33, 10, 32);
+  Descriptors td(33, 30);
+  td << d, d, d;
+  const Candidates dc = descriptor_candidates(d.leftCols(4), td, 3);
+  for (Eigen::Index i = 0; i < 4; ++i) {
+    CHECK(dc.target_indices(0, i) == static_cast<std::uint32_t>(i));
+    CHECK(dc.target_indices(1, i) == static_cast<std::uint32_t>(i + 10));
+    CHECK(dc.target_indices(2, i) == static_cast<std::uint32_t>(i + 20));
+  }
+  // Duplicated candidates give identical feature columns.
+  const Eigen::VectorXf su = random_uncertainties(4, 33), tu = Eigen::VectorXf::Ones(30);
+  const Points3f sp = src;
+  const Descriptors sd = d.leftCols(4);
+  const Eigen::MatrixXf F = coarse_features({sp, sd, su}, {tgt, td, tu}, dc);
+  CHECK(F.col(0) == F.col(1));
+  CHECK(F(feature_layout::kDistance, 0) == 0.0f);
+  CHECK(F(feature_layout::cosine_over_target_max(33), 0) == Approx(1.0f).epsilon(1e-6));
+}
