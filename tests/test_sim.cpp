@@ -120,17 +120,19 @@ TEST_CASE("sim: every ring of every sensor returns points at its beam elevation"
     std::vector<int> per_ring(static_cast<std::size_t>(s.rings()), 0);
     double worst_elevation_error = 0.0;
     for (std::size_t i = 0; i < scan.size(); ++i) {
+      REQUIRE(scan.ring[i] < s.rings());
       const Eigen::Vector3f p = scan.xyz.col(static_cast<Eigen::Index>(i));
-      const double range = p.norm();
+      const double range = (p.cast<double>() - Eigen::Vector3d(0, 0, s.ring_height(scan.ring[i]))).norm();
       REQUIRE(range >= s.min_range - 1e-3);
       REQUIRE(range <= s.max_range + 1e-3);
       REQUIRE(scan.intensity(static_cast<Eigen::Index>(i)) >= 0.0f);
       REQUIRE(scan.intensity(static_cast<Eigen::Index>(i)) <= 1.0f);
       const int ring = scan.ring[i];
-      REQUIRE(ring < s.rings());
       if (i > 0) REQUIRE(ring >= scan.ring[i - 1]);  // ring-major order
       ++per_ring[static_cast<std::size_t>(ring)];
-      const double elevation = std::asin(static_cast<double>(p.z()) / range) * 180.0 / 3.14159265358979323846;
+      // Elevation seen from the ring's laser, which may sit above the origin.
+      const Eigen::Vector3d from_laser = p.cast<double>() - Eigen::Vector3d(0, 0, s.ring_height(ring));
+      const double elevation = std::asin(from_laser.z() / from_laser.norm()) * 180.0 / 3.14159265358979323846;
       worst_elevation_error = std::max(worst_elevation_error, std::abs(elevation - s.elevation_deg[static_cast<std::size_t>(ring)]));
     }
     CHECK(worst_elevation_error < 0.01);

@@ -272,13 +272,15 @@ class Scanner {
     const double bin_scale = kBins / (2.0 * detail::kPi);
     for (int r = 0; r < rings; ++r) {
       const double ce = cos_el_[static_cast<std::size_t>(r)], se = sin_el_[static_cast<std::size_t>(r)];
+      const double lift = sensor_.ring_height(r);
       for (int c = 0; c < columns; ++c) {
         const std::size_t ci = static_cast<std::size_t>(c);
         const double ds[3] = {ce * cos_az_[ci], ce * sin_az_[ci], se};
         if (options.ego_occlusion && blocked_by_ego(ds)) continue;
         const std::size_t pc = options.motion_distortion ? ci : 0;
         const Eigen::Matrix3d& R = col_R_[pc];
-        const double o[3] = {col_o_[pc].x(), col_o_[pc].y(), col_o_[pc].z()};
+        const double o[3] = {col_o_[pc].x() + R(0, 2) * lift, col_o_[pc].y() + R(1, 2) * lift,
+                             col_o_[pc].z() + R(2, 2) * lift};
         const double d[3] = {R(0, 0) * ds[0] + R(0, 1) * ds[1] + R(0, 2) * ds[2],
                              R(1, 0) * ds[0] + R(1, 1) * ds[1] + R(1, 2) * ds[2],
                              R(2, 0) * ds[0] + R(2, 1) * ds[1] + R(2, 2) * ds[2]};
@@ -309,7 +311,7 @@ class Scanner {
         inten = std::min(1.0, std::max(0.0, inten));
         xyz_.push_back(static_cast<float>(ds[0] * range));
         xyz_.push_back(static_cast<float>(ds[1] * range));
-        xyz_.push_back(static_cast<float>(ds[2] * range));
+        xyz_.push_back(static_cast<float>(ds[2] * range + lift));
         inten_.push_back(static_cast<float>(inten));
         out.ring.push_back(static_cast<std::uint16_t>(r));
         out.label.push_back(hit.label);
@@ -328,13 +330,13 @@ class Scanner {
   };
 
   // The ego car as two boxes in the sensor frame, fitted to KITTI's scans:
-  // the bonnet hides beams below about -21 degrees within ±14 degrees of
-  // forward, the boot those below about -19 degrees within ±20 degrees of
+  // the bonnet hides beams below about -20 degrees within ±16 degrees of
+  // forward, the boot those below about -18 degrees within ±23 degrees of
   // backward. A ray through them never returns.
   bool blocked_by_ego(const double ds[3]) const {
     if (ds[2] > -0.3) return false;  // only beams below about -17.5 degrees reach them
     const double h = sensor_.mount_height;
-    const double boxes[2][6] = {{1.3, 2.0, -0.5, 0.5, -h, -0.75}, {-2.15, -1.2, -0.76, 0.76, -h, -0.72}};
+    const double boxes[2][6] = {{1.3, 2.1, -0.6, 0.6, -h, -0.75}, {-2.3, -1.2, -0.9, 0.9, -h, -0.68}};
     for (const auto& b : boxes) {
       double t0 = 0.0, t1 = 1e9;
       bool hit = true;

@@ -404,7 +404,7 @@ class Scene {
       }
       case SceneStyle::suburban: {
         L.lanes = 2;
-        L.lane_width = rng.uniform(3.0, 3.8);
+        L.lane_width = rng.uniform(3.5, 4.2);  // residential: a wide carriageway without lane lines
         L.parking_width = rng.chance(0.7) ? rng.uniform(2.0, 2.4) : 0.0;
         L.half_width = L.lane_width + L.parking_width + 0.25;
         L.kerb_height = rng.uniform(0.08, 0.15);
@@ -445,7 +445,7 @@ class Scene {
       }
     }
     // Two-lane streets: drivers keep towards the middle, away from parked cars.
-    L.ego_lateral = L.lanes >= 4 ? -0.5 * L.lane_width : -0.38 * L.lane_width;
+    L.ego_lateral = L.lanes >= 4 ? -0.5 * L.lane_width : (style_ == SceneStyle::suburban ? -0.3 : -0.4) * L.lane_width;
     for (int m = 0; m < 2; ++m) {
       const double wavelength = rng.uniform(15.0, 50.0);
       const double dir = rng.uniform(0.0, 2.0 * detail::kPi);
@@ -483,7 +483,7 @@ class Scene {
         }
         break;
       case SceneStyle::suburban:
-        add(0.5 * L.lane_width, -1, rng.uniform(7.0, 12.0), rng.uniform(50.0, 120.0), 0.7, false);
+        add(0.6 * L.lane_width, -1, rng.uniform(7.0, 12.0), rng.uniform(60.0, 150.0), 0.6, false);
         add(L.half_width + 0.5 * L.sidewalk_width, 1, rng.uniform(1.0, 1.5), rng.uniform(30.0, 70.0), 0.5, true);
         break;
       case SceneStyle::rural_road:
@@ -718,7 +718,7 @@ class Scene {
 
   void build_urban(Builder& b) {
     const RoadLayout& L = layout_;
-    maybe_opening(b, 0.3);
+    maybe_opening(b, 0.2);
     const double occ = 0.55 + 0.4 * detail::unit_from_hash(detail::hash_combine(seed_, 77));
     const bool street_trees = detail::unit_from_hash(detail::hash_combine(seed_, 78)) < 0.5;
     for (int side = -1; side <= 1; side += 2) {
@@ -733,7 +733,12 @@ class Scene {
           continue;
         }
         const double height = b.rng.chance(0.2) ? b.rng.uniform(20.0, 30.0) : b.rng.uniform(9.0, 20.0);
-        b.building(s, s + len, side, front + b.rng.uniform(0.0, 0.6), b.rng.uniform(10.0, 20.0), height, b.rng.chance(0.3));
+        const double depth = b.rng.uniform(10.0, 20.0);
+        b.building(s, s + len, side, front + b.rng.uniform(0.0, 0.6), depth, height, b.rng.chance(0.3));
+        if (b.rng.chance(0.6)) {  // the block behind, seen above the roofs and through gaps
+          b.building(s, s + len, side, front + depth + b.rng.uniform(6.0, 20.0), b.rng.uniform(12.0, 25.0),
+                     height + b.rng.uniform(-3.0, 12.0), false);
+        }
         s += len + (b.rng.chance(0.15) ? b.rng.uniform(2.0, 6.0) : 0.05);
       }
       // Street lights, alternating sides, and signs near the kerb.
@@ -764,36 +769,46 @@ class Scene {
 
   void build_suburban(Builder& b) {
     const RoadLayout& L = layout_;
-    maybe_opening(b, 0.2);
-    const double occ = 0.25 + 0.45 * detail::unit_from_hash(detail::hash_combine(seed_, 79));
-    const bool street_trees = detail::unit_from_hash(detail::hash_combine(seed_, 80)) < 0.6;
+    maybe_opening(b, 0.12);
+    const double occ = 0.2 + 0.35 * detail::unit_from_hash(detail::hash_combine(seed_, 79));
+    const bool street_trees = detail::unit_from_hash(detail::hash_combine(seed_, 80)) < 0.75;
     for (int side = -1; side <= 1; side += 2) {
       parked_row(b, side, occ);
       const double property = L.half_width + L.sidewalk_width + b.rng.uniform(0.0, 0.5);
       double s = b.x0 + b.rng.uniform(0.0, 2.0);
       while (s < b.x1 - 6.0) {
-        double len = b.rng.uniform(14.0, 26.0);
+        double len = b.rng.uniform(13.0, 24.0);
         if (s + len > b.x1) len = b.x1 - s;
         if (b.blocked(s, s + len, side)) {
           s += 2.0;
           continue;
         }
-        if (b.rng.chance(0.6)) {
+        if (b.rng.chance(0.75)) {
           const double drive = b.rng.uniform(0.1, 0.7) * len;
           if (drive > 1.5) b.boundary(s + 0.2, s + drive - 1.5, side, property);
           if (len - drive > 4.5) b.boundary(s + drive + 1.5, s + len - 0.2, side, property);
         }
-        if (b.rng.chance(0.88)) {
-          const double hl = std::min(len - 2.0, b.rng.uniform(8.0, 14.0));
+        if (b.rng.chance(0.92)) {
+          const double hl = std::min(len - 1.5, b.rng.uniform(9.0, 16.0));
           const double hs = s + b.rng.uniform(0.5, len - hl - 0.5);
-          const double setback = b.rng.uniform(3.0, 9.0);
-          b.building(hs, hs + hl, side, property + setback, b.rng.uniform(8.0, 12.0), b.rng.uniform(5.5, 9.5), false);
+          const double setback = b.rng.uniform(1.5, 6.5);
+          const double depth = b.rng.uniform(8.0, 12.0);
+          b.building(hs, hs + hl, side, property + setback, depth, b.rng.uniform(5.5, 9.5), false);
+          // The next street's houses and gardens behind: what the upward
+          // beams see through the gaps.
+          const double back = property + setback + depth + b.rng.uniform(8.0, 25.0);
+          if (b.rng.chance(0.75)) {
+            const double bl = std::min(len - 1.0, b.rng.uniform(8.0, 16.0));
+            const double bs = s + b.rng.uniform(0.0, len - bl);
+            b.building(bs, bs + bl, side, back, b.rng.uniform(8.0, 14.0), b.rng.uniform(6.0, 12.0), false);
+          }
+          if (b.rng.chance(0.5)) b.tree(b.rng.uniform(s, s + len), side * (back - b.rng.uniform(2.0, 6.0)), b.rng.uniform(1.0, 1.6));
           if (b.rng.chance(0.35)) {
             b.parked_car(s + 0.5 * len, side * (property + b.rng.uniform(1.5, setback - 1.0)),
                          0.5 * detail::kPi + b.rng.uniform(-0.1, 0.1));
           }
         }
-        const int trees = b.rng.integer(0, 2);
+        const int trees = b.rng.integer(0, 3);
         for (int i = 0; i < trees; ++i) {
           b.tree(b.rng.uniform(s, s + len), side * (property + b.rng.uniform(1.5, 4.0)), b.rng.uniform(0.8, 1.5));
         }
@@ -804,7 +819,7 @@ class Scene {
         s += len;
       }
       if (street_trees) {
-        for (double st = b.x0 + b.rng.uniform(0.0, 8.0); st < b.x1; st += b.rng.uniform(9.0, 16.0)) {
+        for (double st = b.x0 + b.rng.uniform(0.0, 8.0); st < b.x1; st += b.rng.uniform(7.0, 13.0)) {
           if (!b.blocked(st - 2.0, st + 2.0, side)) b.tree(st, side * (L.half_width + 0.5 * L.sidewalk_width), b.rng.uniform(0.8, 1.2));
         }
       }

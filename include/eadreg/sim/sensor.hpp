@@ -21,13 +21,16 @@ struct SensorModel {
   std::string name;
   /// Beam elevations in degrees, highest first; one per ring.
   std::vector<double> elevation_deg;
+  /// Height of each ring's laser above the sensor origin (metres); empty = 0.
+  /// A point is reported as laser origin + range · beam direction.
+  std::vector<double> beam_height;
   /// Firings per revolution (azimuth resolution = 360° / azimuth_steps).
   int azimuth_steps = 2083;
   /// Revolutions per second; a sweep lasts 1 / rotation_hz seconds.
   double rotation_hz = 10.0;
   /// Returns closer than this are discarded (metres).
   double min_range = 1.0;
-  /// Longest range for a bright (80 %), head-on target (metres).
+  /// Hard limit of the range (metres); dimmer targets are lost sooner (detection_range).
   double max_range = 120.0;
   /// Standard deviation of the Gaussian range noise (metres).
   double range_noise_sigma = 0.02;
@@ -37,17 +40,20 @@ struct SensorModel {
   double mount_height = 1.73;
 
   int rings() const { return static_cast<int>(elevation_deg.size()); }
+  double ring_height(int ring) const {
+    return beam_height.empty() ? 0.0 : beam_height[static_cast<std::size_t>(ring)];
+  }
   /// Highest and lowest beam elevations (degrees).
   double max_elevation_deg() const { return elevation_deg.front(); }
   double min_elevation_deg() const { return elevation_deg.back(); }
   /// Range up to which a target of reflectivity `rho` seen at incidence
   /// cosine `cos_incidence` is still detected: the received power falls
-  /// as rho·f(cos)/r², so the limit scales with its square root. f has a
-  /// large constant part because rough surfaces (asphalt, grass) scatter
-  /// back even at grazing incidence; it is fitted so that KITTI's asphalt
-  /// is seen to about 45 m.
+  /// as rho·f(cos)/r², so the limit scales with its square root. Scaled so
+  /// that a 10 % target head-on is seen to ~50 m at max_range 120 m (the
+  /// HDL-64E's data sheet); f keeps a large constant part because rough
+  /// surfaces (asphalt, grass, plaster) scatter back even at grazing incidence.
   double detection_range(double rho, double cos_incidence) const {
-    const double signal = rho * (0.7 + 0.3 * cos_incidence) / 0.8;
+    const double signal = rho * (0.7 + 0.3 * cos_incidence) / 0.55;
     return max_range * std::sqrt(signal > 0.0 ? signal : 0.0);
   }
 };
@@ -68,6 +74,10 @@ inline SensorModel hdl64e() {
   s.elevation_deg = detail::linspace_deg(2.0, -8.33, 32);
   const std::vector<double> lower = detail::linspace_deg(-8.83, -24.8, 32);
   s.elevation_deg.insert(s.elevation_deg.end(), lower.begin(), lower.end());
+  // The lasers fire from about 0.1 m above the origin of KITTI's Velodyne
+  // frame: seen from that origin, its rings look shallower near the car
+  // (the lowest one meets the ground at ~4.0 m, not 3.75 m), as in KITTI.
+  s.beam_height.assign(64, 0.1);
   s.azimuth_steps = 2083;  // ≈0.173° at 10 Hz, ~2000 returns per ring in KITTI
   s.min_range = 1.0;
   s.max_range = 120.0;
@@ -158,6 +168,15 @@ inline void validate_sensor(const SensorModel& s) {
     }
     if (i > 0 && e > s.elevation_deg[i - 1]) {
       throw invalid_argument(who + "beam elevations must be sorted highest first");
+    }
+  }
+  if (!s.beam_height.empty()) {
+    if (s.beam_height.size() != s.elevation_deg.size()) {
+      throw invalid_argument(who + "expected " + std::to_string(s.elevation_deg.size()) + " beam heights (one per ring), found " +
+                             std::to_string(s.beam_height.size()));
+    }
+    for (double h : s.beam_height) {
+      if (!std::isfinite(h) || std::abs(h) > 1.0) throw invalid_argument(who + "beam heights must be within [-1, 1] m");
     }
   }
   if (s.azimuth_steps < 8 || s.azimuth_steps > 100000) {
