@@ -407,6 +407,9 @@ TEST_CASE("GMM EM rejects bad input", "[gmm][bad-input]") {
     o.tol = -1.0;
     CHECK_THROWS_AS(GmmEmFitter(o).fit(pts), invalid_argument);
     o.tol = 1e-3;
+    o.empty_mass_fraction = 0.5;  // J = 3: every component could count as empty
+    CHECK_THROWS_AS(GmmEmFitter(o).fit(pts), invalid_argument);
+    o.empty_mass_fraction = 1e-6;
     o.init = GmmInit::Means;
     o.initial_means = Eigen::Matrix3Xd::Zero(3, 2);  // J = 3
     CHECK_THROWS_AS(GmmEmFitter(o).fit(pts), invalid_argument);

@@ -52,7 +52,7 @@ struct GmmOptions {
   Eigen::Matrix3Xd initial_means;  ///< used by Means only; must have `components` columns
   EmptyComponentPolicy empty_policy = EmptyComponentPolicy::Reseed;
   /// A component is empty when its mass Σ_n w_n r_nj is at most this
-  /// fraction of the total weight Σ_n w_n.
+  /// fraction of the total weight Σ_n w_n. Must be below 1/J.
   double empty_mass_fraction = 1e-6;
   int max_reseeds = 16;       ///< re-seeds allowed per fit, all components together
 };
@@ -360,6 +360,10 @@ class GmmEmFitter {
                              ": need tol >= 0, max_iter >= 0, max_reseeds >= 0 and empty_mass_fraction in [0, 1)");
     }
     const Eigen::Index J = o.components, N = points.cols();
+    // Some component always holds at least 1/J of the mass; it must never count as empty.
+    if (o.empty_mass_fraction * static_cast<double>(J) >= 1.0) {
+      throw invalid_argument(std::string(what) + ": empty_mass_fraction must be below 1/J");
+    }
     if (N < J) {
       throw invalid_argument(std::string(what) + ": J=" + std::to_string(J) +
                              " components need at least J points, found " + std::to_string(N));
