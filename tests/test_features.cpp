@@ -405,3 +405,32 @@ TEST_CASE("FPFH rejects bad input", "[features][fpfh]") {
   CHECK_THROWS_AS(policy.compute(cloud.leftCols(20), tree, cloud.leftCols(4), 0.5f), eadreg::invalid_argument);
   CHECK_THROWS_AS(policy.compute(cloud, tree, eadreg::Points3f(3, 0), 0.5f), eadreg::invalid_argument);
 }
+
+namespace {
+struct RuntimeSizedDescriptor {  // a stand-in for a learned descriptor whose size comes from its weights
+  int size = 64;
+  int dimension() const { return size; }
+};
+}  // namespace
+
+TEST_CASE("descriptor_dimension reads compile-time and run-time sizes", "[features]") {
+  CHECK(eadreg::descriptor_dimension(eadreg::FpfhDescriptor{}) == 33);
+  CHECK(eadreg::descriptor_dimension(RuntimeSizedDescriptor{128}) == 128);
+}
+
+TEST_CASE("compute_levels equals one compute per level", "[features][fpfh]") {
+  const eadreg::Points3f cloud = mixed_cloud(13);
+  const eadreg::KdTree3f tree(cloud);
+  const auto l1 = eadreg::Wfps<>{}(cloud, 80);
+  eadreg::Points3f a(3, 80), b(3, 20);
+  for (Eigen::Index j = 0; j < 80; ++j) a.col(j) = cloud.col(l1[static_cast<std::size_t>(j)]);
+  b = a.leftCols(20);
+  const eadreg::FpfhDescriptor policy{};
+  const auto levels = policy.compute_levels(cloud, tree, {a, b, b}, {0.6f, 0.6f, 0.9f});
+  REQUIRE(levels.size() == 3);
+  CHECK(levels[0].descriptors == policy.compute(cloud, tree, a, 0.6f).descriptors);
+  CHECK(levels[1].descriptors == levels[0].descriptors.leftCols(20));  // nested level, same radius
+  CHECK(levels[2].descriptors == policy.compute(cloud, tree, b, 0.9f).descriptors);
+  CHECK(levels[2].uncertainty == policy.compute(cloud, tree, b, 0.9f).uncertainty);
+  CHECK_THROWS_AS(policy.compute_levels(cloud, tree, {a, b}, {0.6f}), eadreg::invalid_argument);
+}

@@ -28,6 +28,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "eadreg/core/error.hpp"
@@ -45,6 +46,26 @@ struct DescriptorSet {
   Descriptors descriptors;
   Eigen::VectorXf uncertainty;
 };
+
+namespace detail {
+template <typename P, typename = void>
+struct has_static_dimension : std::false_type {};
+template <typename P>
+struct has_static_dimension<P, std::void_t<decltype(P::dimension)>> : std::true_type {};
+}  // namespace detail
+
+/// Descriptor length of a descriptor policy, whether it is known at compile
+/// time (`static constexpr int dimension`) or at run time (`int dimension() const`).
+template <class DescriptorPolicy>
+int descriptor_dimension(const DescriptorPolicy& policy) {
+  if constexpr (detail::has_static_dimension<DescriptorPolicy>::value &&
+                !std::is_member_function_pointer_v<decltype(&DescriptorPolicy::dimension)>) {
+    (void)policy;
+    return DescriptorPolicy::dimension;
+  } else {
+    return policy.dimension();
+  }
+}
 
 /// Options of the FPFH computation itself.
 struct FpfhOptions {

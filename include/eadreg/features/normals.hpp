@@ -134,13 +134,28 @@ class SpatialHash {
     const float r2 = neighbourhood.radius * neighbourhood.radius;
     idx.clear();
     d2.clear();
-    const std::int64_t cx = cell_of(query.x()), cy = cell_of(query.y()), cz = cell_of(query.z());
+    const std::int64_t c[3] = {cell_of(query.x()), cell_of(query.y()), cell_of(query.z())};
+    // Squared distance from the query to the slab of the neighbouring cell
+    // below / level / above on each axis: cells farther than the radius are
+    // skipped (about a quarter of the 27). The margin keeps the test
+    // conservative against rounding of the cell edges.
+    const float skip2 = r2 * 1.0001f;
+    float gap2[3][3];
+    for (int a = 0; a < 3; ++a) {
+      const float lo = static_cast<float>(static_cast<double>(c[a]) * static_cast<double>(cell_));
+      const float below = query(a) - lo, above = lo + cell_ - query(a);
+      gap2[a][0] = below * below;
+      gap2[a][1] = 0.0f;
+      gap2[a][2] = above * above;
+    }
     std::uint32_t seen[27];
     int seen_count = 0;
-    for (std::int64_t dx = -1; dx <= 1; ++dx) {
-      for (std::int64_t dy = -1; dy <= 1; ++dy) {
-        for (std::int64_t dz = -1; dz <= 1; ++dz) {
-          const std::uint32_t b = bucket(cx + dx, cy + dy, cz + dz);
+    for (int dx = 0; dx < 3; ++dx) {
+      for (int dy = 0; dy < 3; ++dy) {
+        if (gap2[0][dx] + gap2[1][dy] >= skip2) continue;
+        for (int dz = 0; dz < 3; ++dz) {
+          if (gap2[0][dx] + gap2[1][dy] + gap2[2][dz] >= skip2) continue;
+          const std::uint32_t b = bucket(c[0] + dx - 1, c[1] + dy - 1, c[2] + dz - 1);
           if (start_[b] == start_[b + 1]) continue;  // most cells around a surface are empty
           bool repeated = false;
           for (int s = 0; s < seen_count; ++s) repeated = repeated || seen[s] == b;
@@ -165,10 +180,18 @@ class SpatialHash {
     const double c = std::floor(static_cast<double>(v) * static_cast<double>(inv_cell_));
     return static_cast<std::int64_t>(std::clamp(c, -1e15, 1e15));
   }
+  // Cell coordinates packed into 64 bits (21 per axis, wrapping) and mixed
+  // (splitmix64's finaliser) so that nearby cells spread over the buckets.
   std::uint32_t bucket(std::int64_t x, std::int64_t y, std::int64_t z) const {
-    const std::uint64_t h = static_cast<std::uint64_t>(x) * 73856093u ^ static_cast<std::uint64_t>(y) * 19349663u ^
-                            static_cast<std::uint64_t>(z) * 83492791u;
-    return static_cast<std::uint32_t>((h ^ (h >> 29)) & mask_);
+    constexpr std::uint64_t m = (std::uint64_t{1} << 21) - 1;
+    std::uint64_t h = (static_cast<std::uint64_t>(x) & m) | (static_cast<std::uint64_t>(y) & m) << 21 |
+                      (static_cast<std::uint64_t>(z) & m) << 42;
+    h ^= h >> 30;
+    h *= 0xbf58476d1ce4e5b9ull;
+    h ^= h >> 27;
+    h *= 0x94d049bb133111ebull;
+    h ^= h >> 31;
+    return static_cast<std::uint32_t>(h & mask_);
   }
 
   float cell_, inv_cell_;
