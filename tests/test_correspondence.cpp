@@ -1,9 +1,17 @@
 // Top-K candidates and per-candidate feature tensors (eq. 3-5, 11-12).
 #include <catch2/catch.hpp>
 
+#include <sys/wait.h>
+
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <limits>
+#include <string>
 #include <random>
 #include <utility>
 #include <vector>
@@ -334,4 +342,99 @@ TEST_CASE("candidates with duplicate points and descriptors", "[candidates][bad-
   CHECK(F.col(0) == F.col(1));
   CHECK(F(feature_layout::kDistance, 0) == 0.0f);
   CHECK(F(feature_layout::cosine_over_target_max(33), 0) == Approx(1.0f).epsilon(1e-6));
+}
+
+// ---------------------------------------------------------------------------
+// docs/features.md is the contract with the Python training code: run the
+// numpy recipe printed there on the same inputs and compare.
+
+namespace {
+
+const char* const kRecipeHarness = R"PY(
+import sys
+try:
+    import numpy as np
+except ImportError:
+    sys.exit(3)
+exec(open(sys.argv[1]).read())            # the recipe from docs/features.md
+toks = open(sys.argv[2]).read().split()
+pos = 0
+def mat():
+    global pos
+    r, c = int(toks[pos]), int(toks[pos + 1]); pos += 2
+    v = np.array(toks[pos:pos + r * c], dtype=np.float64).astype(np.float32).reshape(r, c); pos += r * c
+    return v
+sp, sd, su, tp, td, tu = [mat() for _ in range(6)]
+ids = mat().astype(int)[0]; kept = mat().astype(int)[0]; cand = mat().astype(int).T; F = mat()
+candf = mat().astype(int).T; G = mat()
+sp, sd, tp, td, su, tu = sp.T, sd.T, tp.T, td.T, su[:, 0], tu[:, 0]
+Fp = coarse(sp, sd, su, tp, td, tu, ids, kept, cand)
+Gp = np.concatenate(common(sp, sd, su, tp, td, tu, np.arange(len(sp)), candf), axis=2)
+ok = Fp.shape == (F.shape[1] // cand.shape[1], cand.shape[1], F.shape[0]) and \
+     Gp.shape == (G.shape[1] // candf.shape[1], candf.shape[1], G.shape[0])
+def err(a, b):  # relative to max(1, |b|): float32 rounding of coordinates up to 40 m
+    return (np.abs(a - b) / np.maximum(1.0, np.abs(b))).max()
+ef = err(Fp, F.T.reshape(Fp.shape)) if ok else np.inf
+eg = err(Gp, G.T.reshape(Gp.shape)) if ok else np.inf
+print(f"recipe: coarse max relative error {ef:.3g}, fine {eg:.3g}")
+sys.exit(0 if ef < 1e-5 and eg < 1e-5 else 1)
+)PY";
+
+template <typename M>
+void dump_matrix(std::ofstream& f, const M& m) {
+  f << m.rows() << ' ' << m.cols() << '\n';
+  for (Eigen::Index r = 0; r < m.rows(); ++r)
+    for (Eigen::Index c = 0; c < m.cols(); ++c) f << double(m(r, c)) << (c + 1 == m.cols() ? '\n' : ' ');
+}
+
+}  // namespace
+
+TEST_CASE("the numpy recipe of docs/features.md builds the same tensors", "[features][external]") {
+  std::ifstream doc(std::string(EADREG_SOURCE_DIR) + "/docs/features.md");
+  REQUIRE(doc.good());
+  const std::string text((std::istreambuf_iterator<char>(doc)), std::istreambuf_iterator<char>());
+  const auto begin = text.find("```python\n");
+  REQUIRE(begin != std::string::npos);
+  const auto end = text.find("```", begin + 10);
+  REQUIRE(end != std::string::npos);
+
+  const Eigen::Index D = 7, Ns = 24, Nt = 19, K = 3;
+  const Points3f sp = random_points(Ns, 41), tp = random_points(Nt, 42);
+  const Descriptors sd = random_descriptors(D, Ns, 43, false), td = random_descriptors(D, Nt, 44, false);
+  const Eigen::VectorXf su = random_uncertainties(Ns, 45), tu = random_uncertainties(Nt, 46);
+  const auto sm = random_mask(Ns, 0.8, 47), tm = random_mask(Nt, 0.8, 48);
+  const Candidates c = descriptor_candidates(sd, td, K, sm, tm);
+  const Eigen::MatrixXf F = coarse_features({sp, sd, su}, {tp, td, tu}, c);
+  const Candidates cf = spatial_candidates(sp, tp, K);
+  const Eigen::MatrixXf G = fine_features({sp, sd, su}, {tp, td, tu}, cf);
+
+  const auto stamp = std::to_string(std::chrono::steady_clock::now().time_since_epoch().count());
+  const auto dir = std::filesystem::temp_directory_path();
+  const auto recipe = dir / ("eadreg_recipe_" + stamp + ".py"), harness = dir / ("eadreg_harness_" + stamp + ".py"),
+             data = dir / ("eadreg_features_" + stamp + ".txt");
+  std::ofstream(recipe) << text.substr(begin + 10, end - begin - 10);
+  std::ofstream(harness) << kRecipeHarness;
+  {
+    std::ofstream f(data);
+    f.precision(17);
+    dump_matrix(f, sp), dump_matrix(f, sd), dump_matrix(f, su), dump_matrix(f, tp), dump_matrix(f, td), dump_matrix(f, tu);
+    Eigen::RowVectorXd ids(static_cast<Eigen::Index>(c.source_indices.size())),
+        kept(static_cast<Eigen::Index>(c.kept_target_indices.size()));
+    for (std::size_t i = 0; i < c.source_indices.size(); ++i) ids(static_cast<Eigen::Index>(i)) = c.source_indices[i];
+    for (std::size_t i = 0; i < c.kept_target_indices.size(); ++i)
+      kept(static_cast<Eigen::Index>(i)) = c.kept_target_indices[i];
+    dump_matrix(f, ids), dump_matrix(f, kept), dump_matrix(f, c.target_indices), dump_matrix(f, F);
+    dump_matrix(f, cf.target_indices), dump_matrix(f, G);
+  }
+  const std::string cmd = std::string("\"") + EADREG_PYTHON + "\" \"" + harness.string() + "\" \"" + recipe.string() +
+                          "\" \"" + data.string() + "\"";
+  const int status = std::system(cmd.c_str());
+  for (const auto& p : {recipe, harness, data}) std::filesystem::remove(p);
+  if (status != -1 && WIFEXITED(status) && WEXITSTATUS(status) == 3) {
+    WARN("numpy cannot be imported by " << EADREG_PYTHON << "; skipping the recipe check");
+    return;
+  }
+  REQUIRE(status != -1);
+  REQUIRE(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == 0);
 }
