@@ -101,6 +101,16 @@ struct RawFile {
   static void put64(Bytes& b, std::uint64_t v) {
     for (int i = 0; i < 8; ++i) b.push_back(static_cast<unsigned char>(v >> (8 * i)));
   }
+  // resize + memcpy rather than vector::insert, which g++ 12 -O3 in C++20
+  // misreads as an overflow (-Wstringop-overflow false positive).
+  static void append(Bytes& b, const void* data, std::size_t n) {
+    if (n == 0) return;
+    const std::size_t at = b.size();
+    b.resize(at + n);
+    std::memcpy(b.data() + at, data, n);
+  }
+  static void append(Bytes& b, const std::string& s) { append(b, s.data(), s.size()); }
+  static void append(Bytes& b, const Bytes& more) { append(b, more.data(), more.size()); }
   static Bytes i64(std::int64_t v) {
     Bytes b;
     put64(b, static_cast<std::uint64_t>(v));
@@ -114,9 +124,9 @@ struct RawFile {
     return b;
   }
   static Bytes str(const std::string& s) {
-    Bytes b;
-    put32(b, s.size());
-    b.insert(b.end(), s.begin(), s.end());
+    Bytes b(4 + s.size());
+    for (std::size_t i = 0; i < 4; ++i) b[i] = static_cast<unsigned char>(s.size() >> (8 * i));
+    for (std::size_t i = 0; i < s.size(); ++i) b[4 + i] = static_cast<unsigned char>(s[i]);
     return b;
   }
   static Bytes list(const std::vector<std::int64_t>& v) {
@@ -129,15 +139,15 @@ struct RawFile {
   Bytes build() const {
     Bytes b = magic;
     put32(b, version);
-    b.insert(b.end(), endian.begin(), endian.end());
+    append(b, endian);
     const std::size_t size_at = b.size();
     put64(b, 0);
     put32(b, entry_count < 0 ? entries.size() : static_cast<std::uint64_t>(entry_count));
     for (const RawEntry& e : entries) {
       put32(b, e.name_length < 0 ? e.name.size() : static_cast<std::uint64_t>(e.name_length));
-      b.insert(b.end(), e.name.begin(), e.name.end());
+      append(b, e.name);
       b.push_back(e.type);
-      b.insert(b.end(), e.value.begin(), e.value.end());
+      append(b, e.value);
     }
     if (!omit_tensor_count) put32(b, tensor_count < 0 ? tensors.size() : static_cast<std::uint64_t>(tensor_count));
     std::size_t table_end = b.size();
@@ -152,7 +162,7 @@ struct RawFile {
     for (std::size_t i = 0; i < tensors.size(); ++i) {
       const RawTensor& t = tensors[i];
       put32(b, t.name.size());
-      b.insert(b.end(), t.name.begin(), t.name.end());
+      append(b, t.name);
       b.push_back(t.dtype);
       b.push_back(static_cast<unsigned char>(t.rank < 0 ? static_cast<int>(t.dims.size()) : t.rank));
       for (auto d : t.dims) put64(b, d);
