@@ -21,9 +21,9 @@ class KdTree3f {
       : adaptor_(std::make_unique<Adaptor>(Adaptor{std::move(points)})) {
     require_finite_cloud(adaptor_->points, 1, "KdTree3f");
     // The index keeps a reference to the adaptor; both live on the heap so
-    // that moving the tree does not leave the index dangling.
+    // that moving the tree does not leave the index dangling. nanoflann's
+    // constructor builds the index.
     index_ = std::make_unique<Index>(3, *adaptor_, nanoflann::KDTreeSingleIndexAdaptorParams(leaf_size));
-    index_->buildIndex();
   }
 
   const Points3f& points() const { return adaptor_->points; }
