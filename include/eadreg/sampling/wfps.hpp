@@ -145,9 +145,36 @@ inline std::int32_t update_block(float* __restrict d, const float* __restrict x,
   return best;
 }
 
-// The O(N·M) core on SoA arrays padded to whole blocks. Per block it keeps
-// the largest d_i, so finding the next pick costs N/B + B instead of N. The
-// inner loop has a fixed trip count and no branches so that it vectorises.
+// Orders point indices so that every run of B consecutive entries is a
+// compact box: median splits along the longest axis, at multiples of B.
+inline void spatial_blocks(const Points3f& points, std::vector<std::uint32_t>& order, std::size_t lo, std::size_t hi,
+                           std::size_t B) {
+  if (hi - lo <= B) return;
+  Eigen::Vector3f mn = points.col(order[lo]), mx = mn;
+  for (std::size_t i = lo + 1; i < hi; ++i) {
+    mn = mn.cwiseMin(points.col(order[i]));
+    mx = mx.cwiseMax(points.col(order[i]));
+  }
+  Eigen::Index axis = 0;
+  (mx - mn).maxCoeff(&axis);
+  const std::size_t mid = lo + ((hi - lo + B - 1) / B / 2) * B;
+  std::nth_element(order.begin() + static_cast<std::ptrdiff_t>(lo), order.begin() + static_cast<std::ptrdiff_t>(mid),
+                   order.begin() + static_cast<std::ptrdiff_t>(hi), [&](std::uint32_t a, std::uint32_t b) {
+                     const float pa = points(axis, a), pb = points(axis, b);
+                     return pa < pb || (pa == pb && a < b);
+                   });
+  spatial_blocks(points, order, lo, mid, B);
+  spatial_blocks(points, order, mid, hi, B);
+}
+
+// The O(N·M) core on SoA arrays padded to whole blocks of B points that are
+// close in space. Per block it keeps the box, the smallest weight and the
+// largest d_i. A block whose box is so far from the new pick that
+// w_min·dist² cannot go below its largest d_i cannot change: it is skipped
+// (after the first few dozen picks, most blocks are). The bound carries a
+// 1e-5 margin against rounding, so the result equals the plain loop
+// exactly. Finding the next pick costs N/B + B instead of N; ties go to
+// the lowest original index.
 template <bool Weighted>
 inline std::vector<std::uint32_t> farthest_point_core(const Points3f& points, const float* weights,
                                                       std::size_t count) {
@@ -155,40 +182,83 @@ inline std::vector<std::uint32_t> farthest_point_core(const Points3f& points, co
   const std::size_t n = static_cast<std::size_t>(points.cols());
   const std::size_t blocks = (n + B - 1) / B;
   const std::size_t padded = blocks * B;
+  std::vector<std::uint32_t> order(n);
+  for (std::size_t i = 0; i < n; ++i) order[i] = static_cast<std::uint32_t>(i);
+  spatial_blocks(points, order, 0, n, B);
+
   // Padding entries look like already picked points (d = -1): never chosen.
   std::vector<float> x(padded, 0.0f), y(padded, 0.0f), z(padded, 0.0f), w(Weighted ? padded : 0, 0.0f);
   std::vector<float> dist(padded, -1.0f);
-  std::vector<std::int32_t> block_max(blocks, 0);
-  for (std::size_t i = 0; i < n; ++i) {
-    x[i] = points(0, static_cast<Eigen::Index>(i));
-    y[i] = points(1, static_cast<Eigen::Index>(i));
-    z[i] = points(2, static_cast<Eigen::Index>(i));
-    if constexpr (Weighted) w[i] = weights[i];
-    dist[i] = std::numeric_limits<float>::max();
+  std::vector<std::uint32_t> id(padded, std::numeric_limits<std::uint32_t>::max());
+  std::size_t last = 0;  // HRegNet: the first pick is point 0 (its position in `order`)
+  for (std::size_t j = 0; j < n; ++j) {
+    const auto i = static_cast<Eigen::Index>(order[j]);
+    x[j] = points(0, i);
+    y[j] = points(1, i);
+    z[j] = points(2, i);
+    if constexpr (Weighted) w[j] = weights[i];
+    dist[j] = std::numeric_limits<float>::max();
+    id[j] = order[j];
+    if (order[j] == 0) last = j;
   }
+  std::vector<float> box(6 * blocks), min_weight(blocks, 1.0f);
+  std::vector<std::int32_t> block_max(blocks);
+  for (std::size_t b = 0; b < blocks; ++b) {
+    const std::size_t o = b * B, e = std::min(n, o + B);
+    float* bx = box.data() + 6 * b;
+    bx[0] = bx[3] = x[o];
+    bx[1] = bx[4] = y[o];
+    bx[2] = bx[5] = z[o];
+    for (std::size_t j = o; j < e; ++j) {
+      bx[0] = std::min(bx[0], x[j]);
+      bx[1] = std::min(bx[1], y[j]);
+      bx[2] = std::min(bx[2], z[j]);
+      bx[3] = std::max(bx[3], x[j]);
+      bx[4] = std::max(bx[4], y[j]);
+      bx[5] = std::max(bx[5], z[j]);
+      if constexpr (Weighted) min_weight[b] = j == o ? w[j] : std::min(min_weight[b], w[j]);
+    }
+    const float big = std::numeric_limits<float>::max();
+    std::memcpy(&block_max[b], &big, sizeof big);
+  }
+
   std::vector<std::uint32_t> picks;
   picks.reserve(count);
-  std::size_t last = 0;  // HRegNet: the first pick is point 0
   for (std::size_t m = 0; m < count; ++m) {
-    picks.push_back(static_cast<std::uint32_t>(last));
+    picks.push_back(id[last]);
     dist[last] = -1.0f;  // min(-1, d >= 0) keeps it below every unpicked point
     if (m + 1 == count) break;
     const float lx = x[last], ly = y[last], lz = z[last];
+    const std::size_t last_block = last / B;
     for (std::size_t b = 0; b < blocks; ++b) {
+      if (b != last_block) {  // the pick's own block must drop its mark into block_max
+        const float* bx = box.data() + 6 * b;
+        const float gx = std::max({bx[0] - lx, 0.0f, lx - bx[3]});
+        const float gy = std::max({bx[1] - ly, 0.0f, ly - bx[4]});
+        const float gz = std::max({bx[2] - lz, 0.0f, lz - bx[5]});
+        const float bound = min_weight[b] * (gx * gx + gy * gy + gz * gz) * (1.0f - 1e-5f);
+        float current;
+        std::memcpy(&current, &block_max[b], sizeof current);
+        if (bound >= current) continue;
+      }
       const std::size_t o = b * B;
       block_max[b] = update_block<Weighted, B>(dist.data() + o, x.data() + o, y.data() + o, z.data() + o,
                                                Weighted ? w.data() + o : nullptr, lx, ly, lz);
     }
-    std::size_t best_block = 0;
-    for (std::size_t b = 1; b < blocks; ++b) {
-      if (block_max[b] > block_max[best_block]) best_block = b;
-    }
+    std::int32_t best_bits = block_max[0];
+    for (std::size_t b = 1; b < blocks; ++b) best_bits = std::max(best_bits, block_max[b]);
     float best;
-    std::memcpy(&best, &block_max[best_block], sizeof best);
-    const float* d = dist.data() + best_block * B;
-    std::size_t i = 0;
-    while (d[i] != best) ++i;  // first index holding the maximum: lowest index on ties
-    last = best_block * B + i;
+    std::memcpy(&best, &best_bits, sizeof best);
+    std::uint32_t best_id = std::numeric_limits<std::uint32_t>::max();
+    for (std::size_t b = 0; b < blocks; ++b) {  // usually one block holds the maximum
+      if (block_max[b] != best_bits) continue;
+      for (std::size_t j = b * B; j < (b + 1) * B; ++j) {
+        if (dist[j] == best && id[j] < best_id) {
+          best_id = id[j];
+          last = j;
+        }
+      }
+    }
   }
   return picks;
 }
