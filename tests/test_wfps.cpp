@@ -64,6 +64,22 @@ TEST_CASE("plain FPS equals the reference and starts at index 0", "[wfps]") {
   CHECK(std::set<std::uint32_t>(picks.begin(), picks.end()).size() == picks.size());
 }
 
+TEST_CASE("WFPS equals the reference on grids full of ties and on large clouds", "[wfps]") {
+  // A regular grid: many exactly equal distances, so tie-breaking is tested
+  // through the block skipping.
+  eadreg::Points3f grid(3, 800);
+  for (int i = 0; i < 800; ++i)
+    grid.col(i) = Eigen::Vector3f(static_cast<float>(i % 20), static_cast<float>((i / 20) % 20), static_cast<float>(i / 400));
+  CHECK(eadreg::Wfps<>{}(grid, 300) == reference_wfps(grid, Eigen::VectorXf::Ones(800), 300));
+  Eigen::VectorXf sigma(800);
+  for (int i = 0; i < 800; ++i) sigma(i) = static_cast<float>(i % 3) * 0.5f;  // three weight levels, still ties
+  const Eigen::VectorXf w = eadreg::wfps_weights_from_sigma(sigma);
+  CHECK(eadreg::Wfps<eadreg::GivenWeights>{{sigma}}(grid, 300) == reference_wfps(grid, w, 300));
+
+  const eadreg::Points3f big = random_cloud(20000, 21, 60.0f);
+  CHECK(eadreg::Wfps<>{}(big, 1024) == reference_wfps(big, Eigen::VectorXf::Ones(big.cols()), 1024));
+}
+
 TEST_CASE("plain FPS covers the cloud: covering radius <= separation of the picks", "[wfps]") {
   const eadreg::Points3f p = random_cloud(2000, 2);
   const auto picks = eadreg::Wfps<>{}(p, 64);
