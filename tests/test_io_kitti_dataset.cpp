@@ -86,7 +86,11 @@ struct FakeKitti {
     std::mt19937_64 rng(seed);
     Tr = random_rigid(rng, 0.5);
     std::string calib;
-    for (int k = 0; k < 4; ++k) calib += "P" + std::to_string(k) + ": 718.856 0 607.1928 45.38 0 718.856 185.2 0 0 0 1 0\n";
+    for (int k = 0; k < 4; ++k) {
+      calib += 'P';
+      calib += std::to_string(k);
+      calib += ": 718.856 0 607.1928 45.38 0 718.856 185.2 0 0 0 1 0\n";
+    }
     calib += "Tr: " + row_major_12(Tr) + "\n";
     write_text(dir.path / "sequences/07/calib.txt", calib);
     std::string pose_text;
