@@ -203,3 +203,95 @@ TEST_CASE("feature_knn rejects bad input", "[search][feature_knn][errors]") {
   CHECK_THROWS_AS(eadreg::pairwise_squared_distances(eadreg::Descriptors::Zero(5, 3), references),
                   eadreg::invalid_argument);
 }
+
+TEST_CASE("feature_knn equals a partial sort of the pairwise matrix, ties included", "[search][feature_knn]") {
+  // Small integer descriptors: every product and sum is exact in float, so
+  // distances are bit-identical in any summation order and ties are exact
+  // and frequent. The reference is the plain definition: sort each row of
+  // pairwise_squared_distances by (distance, index).
+  std::mt19937_64 rng(27);
+  std::uniform_int_distribution<int> small(-2, 2);
+  for (const Eigen::Index n : {Eigen::Index(7), Eigen::Index(256), Eigen::Index(1024)}) {
+    const Eigen::Index dim = 5;
+    eadreg::Descriptors references(dim, n), queries(dim, 40);
+    for (Eigen::Index i = 0; i < references.size(); ++i) references(i) = static_cast<float>(small(rng));
+    for (Eigen::Index i = 0; i < queries.size(); ++i) queries(i) = static_cast<float>(small(rng));
+    const Eigen::MatrixXf d2 = eadreg::pairwise_squared_distances(queries, references);
+    for (std::size_t k : {std::size_t(1), std::size_t(3), std::size_t(7)}) {
+      const auto result = eadreg::feature_knn(queries, references, k);
+      for (Eigen::Index j = 0; j < queries.cols(); ++j) {
+        std::vector<std::uint32_t> order(static_cast<std::size_t>(n));
+        for (std::size_t i = 0; i < order.size(); ++i) order[i] = static_cast<std::uint32_t>(i);
+        std::stable_sort(order.begin(), order.end(),
+                         [&](std::uint32_t a, std::uint32_t b) { return d2(j, a) < d2(j, b); });
+        for (std::size_t r = 0; r < k; ++r) {
+          REQUIRE(result.indices(static_cast<Eigen::Index>(r), j) == order[r]);
+          REQUIRE(result.squared_distances(static_cast<Eigen::Index>(r), j) == d2(j, order[r]));
+        }
+      }
+    }
+  }
+}
+
+TEST_CASE("feature_knn with k = N returns every reference in order", "[search][feature_knn]") {
+  eadreg::Descriptors references(1, 5);
+  references << 3, -1, 3, 0, 1;
+  eadreg::Descriptors query(1, 1);
+  query << 1;
+  const auto result = eadreg::feature_knn(query, references, 5);
+  // Distances 4, 4, 4, 1, 0: nearest first, the three 4s by index.
+  const std::uint32_t expected[5] = {4, 3, 0, 1, 2};
+  for (Eigen::Index r = 0; r < 5; ++r) CHECK(result.indices(r, 0) == expected[r]);
+  CHECK(result.squared_distances(4, 0) == 4.0f);
+}
+
+TEST_CASE("feature_knn rejects descriptors whose distances overflow float", "[search][feature_knn][errors]") {
+  const eadreg::Descriptors references = eadreg::Descriptors::Constant(4, 6, 3e19f);  // finite, but ‖r‖² is not
+  const eadreg::Descriptors queries = eadreg::Descriptors::Zero(4, 2);
+  CHECK_THROWS_AS(eadreg::feature_knn(queries, references, 2), eadreg::invalid_argument);
+}
+
+TEST_CASE("KdTree3f radius search rejects bad radii, accepts zero", "[search][kdtree][errors]") {
+  std::mt19937_64 rng(28);
+  const eadreg::Points3f base = random_cloud(50, 2.0f, rng);
+  const eadreg::KdTree3f tree(base.replicate(1, 2));  // point i and i + 50 coincide
+  const Eigen::Vector3f query = base.col(9);
+  CHECK_THROWS_AS(tree.radius(query, -0.1f), eadreg::invalid_argument);
+  CHECK_THROWS_AS(tree.radius(query, std::numeric_limits<float>::quiet_NaN()), eadreg::invalid_argument);
+  CHECK_THROWS_AS(tree.radius(query, std::numeric_limits<float>::infinity()), eadreg::invalid_argument);
+  CHECK_THROWS_AS(tree.radius(query, -std::numeric_limits<float>::infinity()), eadreg::invalid_argument);
+  // The search is strict (distance < radius): radius 0 is valid and finds
+  // nothing, a tiny radius exactly the coincident points.
+  CHECK(tree.radius(query, 0.0f).empty());
+  const auto found = tree.radius(query, 1e-6f);
+  std::set<std::uint32_t> found_set;
+  for (const auto& f : found) found_set.insert(f.first);
+  CHECK(found_set == std::set<std::uint32_t>{9, 59});
+}
+
+TEST_CASE("KdTree3f rejects NaN and infinite queries", "[search][kdtree][errors]") {
+  std::mt19937_64 rng(29);
+  const eadreg::Points3f cloud = random_cloud(100, 3.0f, rng);
+  const eadreg::KdTree3f tree(cloud);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float inf = std::numeric_limits<float>::infinity();
+  std::uint32_t index[4];
+  float distance[4];
+  for (const Eigen::Vector3f& bad : {Eigen::Vector3f(nan, 0, 0), Eigen::Vector3f(0, 0, inf), Eigen::Vector3f(0, -inf, 0)}) {
+    CHECK_THROWS_AS(tree.knn(bad, 4, index, distance), eadreg::invalid_argument);
+    CHECK_THROWS_AS(tree.nearest(bad), eadreg::invalid_argument);
+    CHECK_THROWS_AS(tree.radius(bad, 1.0f), eadreg::invalid_argument);
+  }
+  // One bad column among good ones fails the batch, naming the column.
+  eadreg::Points3f queries = random_cloud(10, 3.0f, rng);
+  queries(1, 7) = nan;
+  Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic> indices;
+  Eigen::MatrixXf distances;
+  CHECK_THROWS_WITH(tree.knn_batch(queries, 3, indices, distances), Catch::Contains("query 7"));
+  queries(1, 7) = 0.0f;
+  queries(2, 0) = inf;
+  CHECK_THROWS_AS(tree.knn_batch(queries, 3, indices, distances), eadreg::invalid_argument);
+  queries(2, 0) = 0.0f;
+  REQUIRE_NOTHROW(tree.knn_batch(queries, 3, indices, distances));
+  CHECK(indices.cols() == 10);
+}

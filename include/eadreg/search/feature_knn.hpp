@@ -43,25 +43,48 @@ inline KnnResult feature_knn(const Descriptors& queries, const Descriptors& refe
     throw invalid_argument("feature_knn: k=" + std::to_string(k) + " must be in [1, " +
                            std::to_string(references.cols()) + "]");
   }
+  if (queries.rows() != references.rows()) {
+    throw invalid_argument("feature_knn: dimension mismatch, queries have " + std::to_string(queries.rows()) +
+                           " rows, references " + std::to_string(references.rows()));
+  }
   if (!queries.allFinite() || !references.allFinite()) {
     throw invalid_argument("feature_knn: descriptors contain NaN or Inf");
   }
-  const Eigen::MatrixXf d2 = pairwise_squared_distances(queries, references);
+  // N x M, one query per column: each query's distances are contiguous, so
+  // the top-k scan below reads memory in order (about 3x faster at N = 1024
+  // than a partial sort over a strided row; bench/README.md, "Descriptor
+  // kNN"). Terms are added in the same order as pairwise_squared_distances.
+  Eigen::MatrixXf d2 = -2.0f * (references.transpose() * queries);
+  d2.rowwise() += queries.colwise().squaredNorm();
+  d2.colwise() += references.colwise().squaredNorm().transpose();
   const auto kk = static_cast<Eigen::Index>(k);
   KnnResult result;
   result.indices.resize(kk, queries.cols());
   result.squared_distances.resize(kk, queries.cols());
-  std::vector<std::uint32_t> order(static_cast<std::size_t>(references.cols()));
-  for (Eigen::Index i = 0; i < queries.cols(); ++i) {
-    std::iota(order.begin(), order.end(), 0u);
-    std::partial_sort(order.begin(), order.begin() + kk, order.end(), [&](std::uint32_t a, std::uint32_t b) {
-      const float da = d2(i, a), db = d2(i, b);
-      return da < db || (da == db && a < b);
-    });
-    for (Eigen::Index j = 0; j < kk; ++j) {
-      result.indices(j, i) = order[static_cast<std::size_t>(j)];
-      result.squared_distances(j, i) = d2(i, order[static_cast<std::size_t>(j)]);
+  for (Eigen::Index j = 0; j < queries.cols(); ++j) {
+    const float* column = d2.col(j).data();
+    std::uint32_t* best_index = result.indices.col(j).data();
+    float* best = result.squared_distances.col(j).data();
+    Eigen::Index filled = 0;
+    // Running insertion into the sorted k best. References are visited in
+    // index order and a candidate only displaces strictly larger distances,
+    // so equal distances keep the lower index first.
+    for (Eigen::Index i = 0; i < d2.rows(); ++i) {
+      const float d = std::max(column[i], 0.0f);  // rounding can make a zero distance slightly negative
+      if (filled == kk && !(d < best[kk - 1])) continue;
+      Eigen::Index slot = filled < kk ? filled++ : kk - 1;
+      while (slot > 0 && best[slot - 1] > d) {
+        best[slot] = best[slot - 1];
+        best_index[slot] = best_index[slot - 1];
+        --slot;
+      }
+      best[slot] = d;
+      best_index[slot] = static_cast<std::uint32_t>(i);
     }
+  }
+  // Finite inputs can still overflow float in the product (|d| ~ 1e19).
+  if (!result.squared_distances.allFinite()) {
+    throw invalid_argument("feature_knn: squared distances overflow float; descriptors are too large");
   }
   return result;
 }

@@ -2,7 +2,9 @@
 // 3D kNN and radius search over a 3xN float cloud, backed by nanoflann.
 #include <algorithm>
 #include <cstdint>
+#include <cmath>
 #include <memory>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -30,14 +32,17 @@ class KdTree3f {
   Eigen::Index size() const { return adaptor_->points.cols(); }
 
   /// k nearest neighbours of `query`, nearest first. Fewer than k are
-  /// returned only when the tree holds fewer than k points.
+  /// returned only when the tree holds fewer than k points. Throws
+  /// invalid_argument for a NaN or infinite query.
   std::size_t knn(const Eigen::Vector3f& query, std::size_t k, std::uint32_t* indices,
                   float* squared_distances) const {
+    require_finite_query(query, "KdTree3f::knn");
     return index_->knnSearch(query.data(), k, indices, squared_distances);
   }
 
   /// Index of the nearest point and its squared distance.
   std::pair<std::uint32_t, float> nearest(const Eigen::Vector3f& query) const {
+    require_finite_query(query, "KdTree3f::nearest");
     std::uint32_t index = 0;
     float squared_distance = 0.0f;
     index_->knnSearch(query.data(), 1, &index, &squared_distance);
@@ -45,7 +50,8 @@ class KdTree3f {
   }
 
   /// kNN for every column of `queries`: k x M index and squared-distance
-  /// matrices (column j answers query j). Requires k <= size().
+  /// matrices (column j answers query j). Requires k <= size() and finite
+  /// queries.
   void knn_batch(const Points3f& queries, std::size_t k, Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic>& indices,
                  Eigen::MatrixXf& squared_distances) const {
     if (k == 0 || static_cast<Eigen::Index>(k) > size()) {
@@ -56,18 +62,35 @@ class KdTree3f {
     indices.resize(kk, queries.cols());
     squared_distances.resize(kk, queries.cols());
     for (Eigen::Index j = 0; j < queries.cols(); ++j) {
+      if (!queries.col(j).allFinite()) {
+        throw invalid_argument("KdTree3f::knn_batch: query " + std::to_string(j) + " has a NaN or infinite coordinate");
+      }
       index_->knnSearch(queries.col(j).data(), k, indices.col(j).data(), squared_distances.col(j).data());
     }
   }
 
-  /// All points within `radius` (not squared) of `query`, nearest first.
+  /// All points strictly closer than `radius` (not squared) to `query`,
+  /// nearest first (radius 0 finds nothing). The radius must be finite and
+  /// >= 0, the query finite.
   std::vector<std::pair<std::uint32_t, float>> radius(const Eigen::Vector3f& query, float radius) const {
+    // A NaN radius would make every comparison false and return nothing,
+    // an infinite one the whole cloud: both are caller bugs.
+    if (!std::isfinite(radius) || radius < 0.0f) {
+      throw invalid_argument("KdTree3f::radius: radius must be finite and >= 0, found " + std::to_string(radius));
+    }
+    require_finite_query(query, "KdTree3f::radius");
     std::vector<std::pair<std::uint32_t, float>> found;
     index_->radiusSearch(query.data(), radius * radius, found, nanoflann::SearchParams(32, 0.0f, true));
     return found;
   }
 
  private:
+  // nanoflann has no notion of NaN: a NaN query descends arbitrarily and
+  // returns garbage neighbours.
+  static void require_finite_query(const Eigen::Vector3f& query, const char* what) {
+    if (!query.allFinite()) throw invalid_argument(std::string(what) + ": query has a NaN or infinite coordinate");
+  }
+
   struct Adaptor {
     Points3f points;
     std::size_t kdtree_get_point_count() const { return static_cast<std::size_t>(points.cols()); }
