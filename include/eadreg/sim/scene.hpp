@@ -78,6 +78,24 @@ inline double smoothstep01(double u) {
   if (u >= 1.0) return 1.0;
   return u * u * (3.0 - 2.0 * u);
 }
+/// sin(x) from a 4096-entry table with linear interpolation (error < 3e-7):
+/// the terrain relief is evaluated millions of times per scan.
+inline double table_sin(double x) {
+  constexpr int kSize = 4096;
+  struct Table {
+    double v[kSize + 1];
+    Table() {
+      for (int i = 0; i <= kSize; ++i) v[i] = std::sin(2.0 * kPi * i / kSize);
+    }
+  };
+  static const Table table;
+  double f = x * (kSize / (2.0 * kPi));
+  f -= kSize * std::floor(f / kSize);
+  int i = static_cast<int>(f);
+  if (i >= kSize) i = kSize - 1;
+  const double w = f - i;
+  return table.v[i] + w * (table.v[i + 1] - table.v[i]);
+}
 }  // namespace detail
 
 /// A deterministic procedural scene.
@@ -135,7 +153,7 @@ class Scene {
     const double mask = detail::smoothstep01((a - layout_.half_width - relief_start_) / relief_ramp_);
     if (mask > 0.0) {
       double u = 0.0;
-      for (int m = 0; m < 2; ++m) u += relief_amp_[m] * std::sin(relief_kx_[m] * x + relief_ky_[m] * y + relief_phase_[m]);
+      for (int m = 0; m < 2; ++m) u += relief_amp_[m] * detail::table_sin(relief_kx_[m] * x + relief_ky_[m] * y + relief_phase_[m]);
       z += mask * u;
     }
     if (ditch_depth_ > 0.0) {
@@ -368,12 +386,12 @@ class Scene {
 
   void draw_parameters() {
     detail::Rng rng(detail::hash_combine(seed_, 0x5CE7Eull + static_cast<std::uint64_t>(style_)));
-    const double max_heading_deg = style_ == SceneStyle::rural_road ? 22.0 : style_ == SceneStyle::urban_canyon ? 10.0 : 16.0;
+    const double max_heading_deg = style_ == SceneStyle::rural_road ? 26.0 : style_ == SceneStyle::urban_canyon ? 12.0 : 20.0;
     for (int k = 0; k < 2; ++k) {
-      const double wavelength = k == 0 ? rng.uniform(350.0, 900.0) : rng.uniform(150.0, 350.0);
+      const double wavelength = k == 0 ? rng.uniform(350.0, 900.0) : rng.uniform(120.0, 300.0);
       curve_freq_[k] = 2.0 * detail::kPi / wavelength;
       curve_phase_[k] = rng.uniform(0.0, 2.0 * detail::kPi);
-      const double slope = std::tan(max_heading_deg * detail::kPi / 180.0) * (k == 0 ? 0.65 : 0.35) * rng.uniform(0.3, 1.0);
+      const double slope = std::tan(max_heading_deg * detail::kPi / 180.0) * 0.5 * rng.uniform(0.3, 1.0);
       curve_amp_[k] = slope / curve_freq_[k];
     }
     grade_ = rng.uniform(-0.02, 0.02);
@@ -791,7 +809,7 @@ class Scene {
         if (b.rng.chance(0.92)) {
           const double hl = std::min(len - 1.5, b.rng.uniform(9.0, 16.0));
           const double hs = s + b.rng.uniform(0.5, len - hl - 0.5);
-          const double setback = b.rng.uniform(1.5, 6.5);
+          const double setback = b.rng.uniform(1.5, 5.5);
           const double depth = b.rng.uniform(8.0, 12.0);
           b.building(hs, hs + hl, side, property + setback, depth, b.rng.uniform(5.5, 9.5), false);
           // The next street's houses and gardens behind: what the upward
@@ -808,13 +826,14 @@ class Scene {
                          0.5 * detail::kPi + b.rng.uniform(-0.1, 0.1));
           }
         }
-        const int trees = b.rng.integer(0, 3);
+        // Gardens: trees and bushes in front of and between the houses.
+        const int trees = b.rng.integer(1, 3);
         for (int i = 0; i < trees; ++i) {
-          b.tree(b.rng.uniform(s, s + len), side * (property + b.rng.uniform(1.5, 4.0)), b.rng.uniform(0.8, 1.5));
+          b.tree(b.rng.uniform(s, s + len), side * (property + b.rng.uniform(1.0, 12.0)), b.rng.uniform(0.8, 1.5));
         }
-        const int bushes = b.rng.integer(0, 3);
+        const int bushes = b.rng.integer(1, 5);
         for (int i = 0; i < bushes; ++i) {
-          b.bush(b.rng.uniform(s, s + len), side * (property + b.rng.uniform(0.8, 3.0)), b.rng.uniform(0.5, 1.3));
+          b.bush(b.rng.uniform(s, s + len), side * (property + b.rng.uniform(0.6, 6.0)), b.rng.uniform(0.5, 1.4));
         }
         s += len;
       }
