@@ -125,6 +125,8 @@ TEST_CASE("normals by PCA are correct and face the sensor", "[features][normals]
   const eadreg::Points3f sn = eadreg::estimate_normals(sphere_tree, {{1.5f, 32}, Eigen::Vector3f::Zero()});
   for (Eigen::Index i = 0; i < sn.cols(); ++i) REQUIRE(sn.col(i).dot(-sphere.col(i).normalized()) > 0.99f);
 
+  CHECK(eadreg::estimate_normals(tree, {}, 2) == n);  // threads do not change the result
+
   // Normals at positions equal those of the dense points there.
   const eadreg::Points3f at = eadreg::estimate_normals_at(tree, plane.leftCols(10));
   CHECK(at == n.leftCols(10));
@@ -219,6 +221,20 @@ TEST_CASE("spatial hash neighbourhoods equal the k-d tree's", "[features][normal
       std::sort(b.begin(), b.end());
       REQUIRE(a == b);
     }
+  }
+  // A small radius far from the origin (cell faces measured in double).
+  eadreg::Points3f far = cloud * 0.01f;
+  far.colwise() += Eigen::Vector3f(5000.0f, -3000.0f, 70.0f);
+  const eadreg::KdTree3f far_tree(far);
+  const eadreg::detail::SpatialHash far_hash(far, 0.004f);
+  std::vector<std::uint32_t> a, b;
+  std::vector<float> da, db;
+  for (Eigen::Index i = 0; i < far.cols(); i += 5) {
+    eadreg::detail::gather_neighbourhood(far_tree, far.col(i), {0.004f, 0}, a, da);
+    far_hash.gather(far.col(i), {0.004f, 0}, b, db);
+    std::sort(a.begin(), a.end());
+    std::sort(b.begin(), b.end());
+    REQUIRE(a == b);
   }
   // So normals through either path agree.
   const eadreg::Points3f n = eadreg::estimate_normals(tree);

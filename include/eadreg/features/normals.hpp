@@ -141,12 +141,16 @@ class SpatialHash {
     // conservative against rounding of the cell edges.
     const float skip2 = r2 * 1.0001f;
     float gap2[3][3];
+    const double inv = static_cast<double>(inv_cell_);
     for (int a = 0; a < 3; ++a) {
-      const float lo = static_cast<float>(static_cast<double>(c[a]) * static_cast<double>(cell_));
-      const float below = query(a) - lo, above = lo + cell_ - query(a);
-      gap2[a][0] = below * below;
+      // The cell's faces as cell_of() places them, in double so that a small
+      // radius far from the origin is still measured correctly.
+      const double lo = static_cast<double>(c[a]) / inv, hi = static_cast<double>(c[a] + 1) / inv;
+      const double below = std::max(0.0, static_cast<double>(query(a)) - lo);
+      const double above = std::max(0.0, hi - static_cast<double>(query(a)));
+      gap2[a][0] = static_cast<float>(below * below);
       gap2[a][1] = 0.0f;
-      gap2[a][2] = above * above;
+      gap2[a][2] = static_cast<float>(above * above);
     }
     std::uint32_t seen[27];
     int seen_count = 0;
