@@ -236,6 +236,18 @@ TEST_CASE("spatial hash neighbourhoods equal the k-d tree's", "[features][normal
     std::sort(b.begin(), b.end());
     REQUIRE(a == b);
   }
+  // Two clusters 10 km apart: too many cells for a dense grid, so the hashed cells are used.
+  eadreg::Points3f split(3, 2 * cloud.cols());
+  split << cloud, (cloud.colwise() + Eigen::Vector3f(1e4f, 0.0f, 0.0f));
+  const eadreg::KdTree3f split_tree(split);
+  const eadreg::detail::SpatialHash split_hash(split, 0.5f);
+  for (Eigen::Index i = 0; i < split.cols(); i += 13) {
+    eadreg::detail::gather_neighbourhood(split_tree, split.col(i), {0.5f, 0}, a, da);
+    split_hash.gather(split.col(i), {0.5f, 0}, b, db);
+    std::sort(a.begin(), a.end());
+    std::sort(b.begin(), b.end());
+    REQUIRE(a == b);
+  }
   // So normals through either path agree.
   const eadreg::Points3f n = eadreg::estimate_normals(tree);
   for (Eigen::Index i = 0; i < cloud.cols(); i += 11) {

@@ -95,25 +95,48 @@ inline std::size_t gather_neighbourhood(const KdTree3f& tree, const Eigen::Vecto
   return within.size();
 }
 
-// Fixed-radius neighbourhoods for many queries: a spatial hash of cubic
-// cells (edge = the radius) with the points counting-sorted by bucket, so a
-// query scans the buckets of its 27 surrounding cells. Colliding cells only
-// add candidates (the distance test removes them). It returns the same set
-// as the k-d tree's radius search (same strict test on the same float
-// squared distance) in a deterministic bucket order, several times faster
-// for the batches of normals and FPFH.
+// Fixed-radius neighbourhoods for many queries: cubic cells (edge = the
+// radius) with the points counting-sorted by cell, so a query scans the
+// cells of its 3x3x3 block that reach within the radius. The cells are a
+// dense grid over the bounding box when that has at most 8 cells per point
+// (the usual case for a scan): the three cells along z are then adjacent,
+// nine contiguous runs per query. Otherwise they are hashed, and colliding
+// cells only add candidates that the distance test removes. Either way it
+// returns the same set as the k-d tree's radius search (same strict test on
+// the same float squared distance), in a deterministic cell order, several
+// times faster for the batches of normals and FPFH.
 class SpatialHash {
  public:
   SpatialHash(const Points3f& points, float cell) : cell_(cell), inv_cell_(1.0f / cell) {
     const std::size_t n = static_cast<std::size_t>(points.cols());
-    std::size_t buckets = 64;
-    while (buckets < 2 * n) buckets *= 2;
-    mask_ = buckets - 1;
+    std::int64_t lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
+    for (std::size_t i = 0; i < n; ++i) {
+      for (int a = 0; a < 3; ++a) {
+        const std::int64_t c = cell_of(points(a, static_cast<Eigen::Index>(i)));
+        lo[a] = i == 0 ? c : std::min(lo[a], c);
+        hi[a] = i == 0 ? c : std::max(hi[a], c);
+      }
+    }
+    double cells = 1.0;
+    for (int a = 0; a < 3; ++a) cells *= static_cast<double>(hi[a] - lo[a] + 1);
+    dense_ = cells <= static_cast<double>(std::max<std::size_t>(8 * n, 4096));
+    std::size_t buckets;
+    if (dense_) {
+      for (int a = 0; a < 3; ++a) {
+        origin_[a] = lo[a];
+        dims_[a] = hi[a] - lo[a] + 1;
+      }
+      buckets = static_cast<std::size_t>(cells);
+    } else {
+      buckets = 64;
+      while (buckets < 2 * n) buckets *= 2;
+      mask_ = buckets - 1;
+    }
     std::vector<std::uint32_t> bucket_of(n);
     start_.assign(buckets + 1, 0);
     for (std::size_t i = 0; i < n; ++i) {
-      bucket_of[i] = bucket(cell_of(points(0, static_cast<Eigen::Index>(i))), cell_of(points(1, static_cast<Eigen::Index>(i))),
-                            cell_of(points(2, static_cast<Eigen::Index>(i))));
+      const auto k = static_cast<Eigen::Index>(i);
+      bucket_of[i] = bucket(cell_of(points(0, k)), cell_of(points(1, k)), cell_of(points(2, k)));
       ++start_[bucket_of[i] + 1];
     }
     for (std::size_t b = 0; b < buckets; ++b) start_[b + 1] += start_[b];
@@ -128,7 +151,7 @@ class SpatialHash {
 
   float cell() const { return cell_; }
 
-  /// Neighbourhood of `query` (radius <= cell), in bucket order.
+  /// Neighbourhood of `query` (radius <= cell), in cell order.
   std::size_t gather(const Eigen::Vector3f& query, const Neighbourhood& neighbourhood, std::vector<std::uint32_t>& idx,
                      std::vector<float>& d2) const {
     const float r2 = neighbourhood.radius * neighbourhood.radius;
@@ -152,26 +175,48 @@ class SpatialHash {
       gap2[a][1] = 0.0f;
       gap2[a][2] = static_cast<float>(above * above);
     }
-    std::uint32_t seen[27];
-    int seen_count = 0;
-    for (int dx = 0; dx < 3; ++dx) {
-      for (int dy = 0; dy < 3; ++dy) {
-        if (gap2[0][dx] + gap2[1][dy] >= skip2) continue;
-        for (int dz = 0; dz < 3; ++dz) {
-          if (gap2[0][dx] + gap2[1][dy] + gap2[2][dz] >= skip2) continue;
-          const std::uint32_t b = bucket(c[0] + dx - 1, c[1] + dy - 1, c[2] + dz - 1);
-          if (start_[b] == start_[b + 1]) continue;  // most cells around a surface are empty
-          bool repeated = false;
-          for (int s = 0; s < seen_count; ++s) repeated = repeated || seen[s] == b;
-          if (repeated) continue;
-          seen[seen_count++] = b;
-          for (std::uint32_t j = start_[b]; j < start_[b + 1]; ++j) {
-            const float ex = xyz_[3 * j] - query.x(), ey = xyz_[3 * j + 1] - query.y(), ez = xyz_[3 * j + 2] - query.z();
-            const float dist = ex * ex + ey * ey + ez * ez;
-            if (dist < r2) {
-              idx.push_back(order_[j]);
-              d2.push_back(dist);
-            }
+    auto scan = [&](std::uint32_t from, std::uint32_t to) {
+      for (std::uint32_t j = from; j < to; ++j) {
+        const float ex = xyz_[3 * j] - query.x(), ey = xyz_[3 * j + 1] - query.y(), ez = xyz_[3 * j + 2] - query.z();
+        const float dist = ex * ex + ey * ey + ez * ez;
+        if (dist < r2) {
+          idx.push_back(order_[j]);
+          d2.push_back(dist);
+        }
+      }
+    };
+    if (dense_) {
+      for (int dx = 0; dx < 3; ++dx) {
+        const std::int64_t gx = c[0] + dx - 1 - origin_[0];
+        if (gx < 0 || gx >= dims_[0]) continue;
+        for (int dy = 0; dy < 3; ++dy) {
+          const std::int64_t gy = c[1] + dy - 1 - origin_[1];
+          if (gy < 0 || gy >= dims_[1] || gap2[0][dx] + gap2[1][dy] >= skip2) continue;
+          // The z cells that pass are a contiguous run (the middle one always does).
+          const int z0 = gap2[0][dx] + gap2[1][dy] + gap2[2][0] < skip2 ? 0 : 1;
+          const int z1 = gap2[0][dx] + gap2[1][dy] + gap2[2][2] < skip2 ? 2 : 1;
+          const std::int64_t gz0 = std::max<std::int64_t>(c[2] + z0 - 1 - origin_[2], 0);
+          const std::int64_t gz1 = std::min<std::int64_t>(c[2] + z1 - 1 - origin_[2], dims_[2] - 1);
+          if (gz0 > gz1) continue;
+          const auto row = static_cast<std::size_t>((gx * dims_[1] + gy) * dims_[2]);
+          scan(start_[row + static_cast<std::size_t>(gz0)], start_[row + static_cast<std::size_t>(gz1) + 1]);
+        }
+      }
+    } else {
+      std::uint32_t seen[27];
+      int seen_count = 0;
+      for (int dx = 0; dx < 3; ++dx) {
+        for (int dy = 0; dy < 3; ++dy) {
+          if (gap2[0][dx] + gap2[1][dy] >= skip2) continue;
+          for (int dz = 0; dz < 3; ++dz) {
+            if (gap2[0][dx] + gap2[1][dy] + gap2[2][dz] >= skip2) continue;
+            const std::uint32_t b = hashed(c[0] + dx - 1, c[1] + dy - 1, c[2] + dz - 1);
+            if (start_[b] == start_[b + 1]) continue;  // most cells around a surface are empty
+            bool repeated = false;
+            for (int k = 0; k < seen_count; ++k) repeated = repeated || seen[k] == b;
+            if (repeated) continue;
+            seen[seen_count++] = b;
+            scan(start_[b], start_[b + 1]);
           }
         }
       }
@@ -184,9 +229,15 @@ class SpatialHash {
     const double c = std::floor(static_cast<double>(v) * static_cast<double>(inv_cell_));
     return static_cast<std::int64_t>(std::clamp(c, -1e15, 1e15));
   }
+  std::uint32_t bucket(std::int64_t x, std::int64_t y, std::int64_t z) const {
+    if (dense_) {
+      return static_cast<std::uint32_t>(((x - origin_[0]) * dims_[1] + (y - origin_[1])) * dims_[2] + (z - origin_[2]));
+    }
+    return hashed(x, y, z);
+  }
   // Cell coordinates packed into 64 bits (21 per axis, wrapping) and mixed
   // (splitmix64's finaliser) so that nearby cells spread over the buckets.
-  std::uint32_t bucket(std::int64_t x, std::int64_t y, std::int64_t z) const {
+  std::uint32_t hashed(std::int64_t x, std::int64_t y, std::int64_t z) const {
     constexpr std::uint64_t m = (std::uint64_t{1} << 21) - 1;
     std::uint64_t h = (static_cast<std::uint64_t>(x) & m) | (static_cast<std::uint64_t>(y) & m) << 21 |
                       (static_cast<std::uint64_t>(z) & m) << 42;
@@ -199,6 +250,8 @@ class SpatialHash {
   }
 
   float cell_, inv_cell_;
+  bool dense_ = false;
+  std::int64_t origin_[3] = {0, 0, 0}, dims_[3] = {1, 1, 1};
   std::uint64_t mask_ = 0;
   std::vector<std::uint32_t> start_, order_;
   std::vector<float> xyz_;
