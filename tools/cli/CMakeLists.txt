@@ -2,7 +2,11 @@
 add_executable(eadreg_cli main.cpp)
 set_target_properties(eadreg_cli PROPERTIES OUTPUT_NAME eadreg)
 target_link_libraries(eadreg_cli PRIVATE eadreg::eadreg)
+find_package(PNG REQUIRED)
+target_link_libraries(eadreg_cli PRIVATE PNG::PNG)
 target_compile_options(eadreg_cli PRIVATE ${EADREG_WARNINGS} ${EADREG_PROGRAM_FLAGS})
+# Parallelism is per call (--threads), never inside Eigen products.
+target_compile_definitions(eadreg_cli PRIVATE EIGEN_DONT_PARALLELIZE)
 find_package(OpenMP)
 if(OpenMP_CXX_FOUND)
   target_link_libraries(eadreg_cli PRIVATE OpenMP::OpenMP_CXX)

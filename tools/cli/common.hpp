@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <set>
+#include <sstream>
 #include <fstream>
 #include <string>
 #include <vector>
@@ -19,7 +20,7 @@ namespace eadreg::cli {
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed"};
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius"};
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
@@ -39,6 +40,28 @@ inline std::string resolve_model_path(const Args& args) {
                     std::string(EADREG_INSTALLED_MODEL) + " and " + std::string(EADREG_SOURCE_MODEL) + ")");
 }
 
+/// "256,512,1024" -> {256, 512, 1024}: superpoints per level, coarse first.
+inline std::vector<std::size_t> parse_levels(const std::string& text) {
+  std::vector<std::size_t> levels;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    std::size_t used = 0;
+    long long v = 0;
+    try {
+      v = std::stoll(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != item.size() || v < 1 || v > 1000000) {
+      throw usage_error("--levels: expected counts like 256,512,1024, found '" + text + "'");
+    }
+    levels.push_back(static_cast<std::size_t>(v));
+  }
+  if (levels.size() < 2) throw usage_error("--levels: need a coarse and at least one fine level");
+  return levels;
+}
+
 inline PipelineOptions pipeline_options(const Args& args) {
   const std::string preset = args.get("preset", "kitti");
   PipelineOptions o;
@@ -55,6 +78,8 @@ inline PipelineOptions pipeline_options(const Args& args) {
   o.sampling_steps = static_cast<int>(args.integer("steps", 0, 1, 1000));
   o.gmm_components = static_cast<int>(args.integer("clusters", 8, 1, 256));
   o.seed = static_cast<std::uint64_t>(args.integer("seed", 0, 0, (1LL << 62)));
+  if (args.has("levels")) o.levels = parse_levels(args.get("levels", ""));
+  if (args.has("radius")) o.descriptor_radii = {static_cast<float>(args.real("radius", 1.2, 0.05, 100.0))};
   o.only_coarse = args.flag("only-coarse");
   o.use_gmm = !args.flag("no-gmm");
   return o;

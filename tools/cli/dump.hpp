@@ -22,25 +22,6 @@
 
 namespace eadreg::cli {
 
-inline std::vector<std::size_t> parse_levels(const std::string& text) {
-  std::vector<std::size_t> levels;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    std::size_t used = 0;
-    long long v = 0;
-    try {
-      v = std::stoll(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used != item.size() || v < 1 || v > 1000000) throw usage_error("--levels: expected counts like 256,512,1024, found '" + text + "'");
-    levels.push_back(static_cast<std::size_t>(v));
-  }
-  if (levels.size() < 2) throw usage_error("--levels: need a coarse and at least one fine level");
-  return levels;
-}
-
 /// Rotation about the sensor origin: yaw uniform in [-yaw, yaw], roll and
 /// pitch uniform in [-tilt, tilt] (degrees).
 inline Eigen::Matrix3d random_sensor_rotation(std::mt19937_64& rng, double yaw_deg, double tilt_deg) {
@@ -67,7 +48,7 @@ inline void write_mask(const std::string& path, const std::vector<bool>& mask) {
 inline int cmd_dump(const std::vector<std::string>& argv) {
   const Args args(argv,
                   {"kitti", "seq", "interval", "pairs", "scans", "out", "levels", "copies", "augment-yaw", "augment-tilt",
-                   "seed", "clusters", "name"},
+                   "seed", "clusters", "name", "radius"},
                   {});
   if (!args.positional().empty()) throw usage_error("dump takes no positional argument, found '" + args.positional()[0] + "'");
   const std::vector<PairJob> jobs = pair_jobs(args);
@@ -81,6 +62,7 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
 
   PipelineOptions options;
   options.gmm_components = static_cast<int>(args.integer("clusters", 8, 1, 256));
+  if (args.has("radius")) options.descriptor_radii = {static_cast<float>(args.real("radius", 1.2, 0.05, 100.0))};
   Preprocessor sampler;
   SuperpointDetector<UniformWeights> detector;
   detector.sizes = levels;

@@ -17,6 +17,7 @@
 #include "dump.hpp"
 #include "json.hpp"
 #include "progress.hpp"
+#include "view.hpp"
 
 namespace {
 
@@ -31,7 +32,10 @@ const char* kUsage =
     "              [--clusters J] [--preset kitti|paper] [--limit N] [--json OUT]\n"
     "  eadreg dump (--kitti ROOT --seq SS [--interval 10] | --pairs FILE --scans DIR) --out DIR\n"
     "              [--levels 256,512,1024] [--copies N] [--augment-yaw DEG] [--augment-tilt DEG] [--seed S]\n"
-    "pipeline options: --preset kitti|paper --K n --fine-K n --steps S --clusters J --only-coarse --no-gmm --seed S\n"
+    "pipeline options: --preset kitti|paper --K n --fine-K n --steps S --clusters J --levels 256,512,1024\n"
+    "                  --radius R (FPFH, m) --only-coarse --no-gmm --seed S\n"
+    "  eadreg view SRC TGT --out FILE.png|svg [--T F] [--gt F] [--weights F] [--correspondences N]\n"
+    "              [--correct-within M] [pipeline options]   (T files: 12 or 16 numbers, row-major)\n"
     "scans: KITTI .bin, .ply or .pcd\n";
 
 std::set<std::string> with(std::set<std::string> a, const std::set<std::string>& b) {
@@ -157,6 +161,7 @@ int main(int argc, char** argv) {
     if (command == "register") return cmd_register(rest);
     if (command == "eval") return cmd_eval(rest);
     if (command == "dump") return eadreg::cli::cmd_dump(rest);
+    if (command == "view") return eadreg::cli::cmd_view(rest);
     if (command == "-h" || command == "--help" || command == "help") {
       std::printf("%s", kUsage);
       return 0;

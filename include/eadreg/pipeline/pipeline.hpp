@@ -35,7 +35,8 @@ namespace eadreg {
 
 /// Run-time settings. Zero for a count means "as the model was trained".
 struct PipelineOptions {
-  std::vector<float> descriptor_radii{2.5f, 2.0f, 2.0f};  ///< FPFH radius per level, coarse first (m)
+  std::vector<std::size_t> levels;  ///< superpoints per level, coarse first; empty = the model's
+  std::vector<float> descriptor_radii{1.2f};  ///< FPFH radius per level, coarse first; the last repeats (m)
   int coarse_k = 0;          ///< K of the coarse candidates (eq. 6)
   int fine_k = 0;            ///< K of the fine candidates (eq. 11)
   int sampling_steps = 0;    ///< S, DDIM steps per fine level
@@ -68,6 +69,20 @@ struct CloudFeatures {
   double preprocess_ms = 0, detector_ms = 0, descriptor_ms = 0;
 };
 
+namespace detail {
+template <class T, class = void>
+struct has_gmm_fitter : std::false_type {};
+template <class T>
+struct has_gmm_fitter<T, std::void_t<decltype(std::declval<T&>().fitter.options.components)>> : std::true_type {};
+template <class T, class = void>
+struct has_compute_levels : std::false_type {};
+template <class T>
+struct has_compute_levels<T, std::void_t<decltype(std::declval<const T&>().compute_levels(
+                                 std::declval<const Points3f&>(), std::declval<const KdTree3f&>(),
+                                 std::declval<const std::vector<Points3f>&>(), std::declval<const std::vector<float>&>()))>>
+    : std::true_type {};
+}  // namespace detail
+
 /// Preprocessing, superpoints and descriptors of one cloud: the part of the
 /// pipeline that needs no model. `eadreg dump` exports exactly this.
 template <class Sampler, class Detector, class Descriptor>
@@ -88,25 +103,31 @@ CloudFeatures describe_cloud(const Points3f& raw, std::uint64_t seed, const Samp
   if (f.voxels < static_cast<Eigen::Index>(options.min_points)) return f;
   std::vector<SuperpointLevel> levels = detector(f.dense);
   auto t2 = clock::now();
+  std::vector<float> radii(levels.size());
+  for (std::size_t l = 0; l < levels.size(); ++l) {
+    radii[l] = options.descriptor_radii.at(std::min(l, options.descriptor_radii.size() - 1));
+  }
+  std::vector<DescriptorSet> sets;
+  if constexpr (detail::has_compute_levels<Descriptor>::value) {
+    // One call shares normals and SPFH between levels.
+    std::vector<Points3f> positions;
+    for (const SuperpointLevel& level : levels) positions.push_back(level.points);
+    sets = descriptor.compute_levels(f.dense, *f.dense_tree, positions, radii);
+  } else {
+    for (std::size_t l = 0; l < levels.size(); ++l) {
+      sets.push_back(descriptor.compute(f.dense, *f.dense_tree, levels[l].points, radii[l]));
+    }
+  }
   f.levels.resize(levels.size());
   for (std::size_t l = 0; l < levels.size(); ++l) {
-    const float radius = options.descriptor_radii.at(std::min(l, options.descriptor_radii.size() - 1));
-    DescriptorSet d = descriptor.compute(f.dense, *f.dense_tree, levels[l].points, radius);
     f.levels[l].points = std::move(levels[l].points);
-    f.levels[l].descriptors = std::move(d.descriptors);
-    f.levels[l].uncertainties = std::move(d.uncertainty);
+    f.levels[l].descriptors = std::move(sets[l].descriptors);
+    f.levels[l].uncertainties = std::move(sets[l].uncertainty);
   }
   f.detector_ms = ms(t1, t2);
   f.descriptor_ms = ms(t2, clock::now());
   return f;
 }
-
-namespace detail {
-template <class T, class = void>
-struct has_gmm_fitter : std::false_type {};
-template <class T>
-struct has_gmm_fitter<T, std::void_t<decltype(std::declval<T&>().fitter.options.components)>> : std::true_type {};
-}  // namespace detail
 
 template <class Detector = SuperpointDetector<UniformWeights>, class Descriptor = FpfhDescriptor,
           class OutlierFilter = BgmmFilter<MeanDistance>, class Predictor = CoarsePredictor,
@@ -133,7 +154,8 @@ class Pipeline {
                              h.descriptor_type + " descriptors, this pipeline computes " +
                              std::to_string(Descriptor::dimension) + "-d ones");
     }
-    detector.sizes = h.levels;
+    detector.sizes = options.levels.empty() ? h.levels : options.levels;
+    if (detector.sizes.size() < 2) throw invalid_argument("Pipeline: need a coarse and at least one fine level");
   }
 
   const Model& model() const { return *model_; }

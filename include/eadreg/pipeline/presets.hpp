@@ -8,11 +8,20 @@ namespace eadreg::presets {
 
 /// Default for outdoor LiDAR pairs (KITTI-like): consistency gate before the
 /// coarse solver and point-to-plane refinement after the fine stage.
-inline PipelineOptions kitti() { return PipelineOptions{}; }
+/// Coarse matching runs on 1024 superpoints (256 leave too few true matches
+/// among FPFH candidates, docs/ablations.md), then one fine level of 1024.
+inline PipelineOptions kitti() {
+  PipelineOptions o;
+  o.levels = {1024, 1024};
+  o.descriptor_radii = {2.0f};
+  return o;
+}
 
 /// The paper's pipeline only: coarse predictor + weighted SVD, DDIM fine stage.
 inline PipelineOptions paper() {
   PipelineOptions o;
+  o.levels = {256, 512, 1024};
+  o.descriptor_radii = {2.0f};
   o.use_consistency = false;
   o.dense_refinement = false;
   return o;

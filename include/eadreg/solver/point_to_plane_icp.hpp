@@ -7,7 +7,7 @@
 #include <vector>
 
 #include <Eigen/Cholesky>
-#include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
 
 #include "eadreg/core/error.hpp"
 #include "eadreg/core/types.hpp"
@@ -106,7 +106,10 @@ class PointToPlaneIcp {
       Hn.topLeftCorner<3, 3>() /= 100.0;
       Hn.topRightCorner<3, 3>() /= 10.0;
       Hn.bottomLeftCorner<3, 3>() /= 10.0;
-      result.min_information_eigenvalue = Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>>(Hn, Eigen::EigenvaluesOnly).eigenvalues()(0);
+      // Hn is symmetric positive semi-definite, so its singular values are its
+      // eigenvalues (JacobiSVD also avoids a g++ 12 false warning in the
+      // tridiagonalisation of SelfAdjointEigenSolver).
+      result.min_information_eigenvalue = Eigen::JacobiSVD<Eigen::Matrix<double, 6, 6>>(Hn).singularValues()(5);
       result.degenerate = result.min_information_eigenvalue < options.degeneracy_eigenvalue;
       const Eigen::Matrix<double, 6, 1> delta = -H.ldlt().solve(g);
       if (!delta.allFinite()) {

@@ -1,0 +1,123 @@
+// The composed pipeline with fixture weights (tests/fixture_model.hpp) on
+// simulated pairs: the loop converges, ablations run, results are
+// deterministic and independent of threads, and bad input is rejected.
+#include <catch2/catch.hpp>
+
+#include <thread>
+#include <vector>
+
+#include <eadreg/eadreg.hpp>
+#include <eadreg/sim/simulator.hpp>
+
+#include "fixture_model.hpp"
+
+namespace {
+
+const eadreg::sim::ScanPair& simulated_pair() {
+  static const eadreg::sim::ScanPair pair = [] {
+    eadreg::sim::SimConfig config;
+    config.seed = 11;
+    config.style = eadreg::sim::SceneStyle::suburban;
+    return eadreg::sim::make_pair(config, 5, 10);
+  }();
+  return pair;
+}
+
+std::shared_ptr<const eadreg::Model> fixture_model() {
+  static const auto model = eadreg::Model::from_weights(eadreg_test::fixture_weights());
+  return model;
+}
+
+}  // namespace
+
+TEST_CASE("default preset registers a simulated pair with fixture weights", "[pipeline]") {
+  const auto& pair = simulated_pair();
+  const eadreg::RegistrationResult r = eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model()});
+  INFO("status " << eadreg::to_string(r.status) << ": " << r.message);
+  REQUIRE(r.ok());
+  const eadreg::PairMetrics coarse = eadreg::evaluate_pair(r.T_coarse, pair.T_target_source);
+  const eadreg::PairMetrics final_error = eadreg::evaluate_pair(r.T_target_source, pair.T_target_source);
+  CHECK(coarse.success);
+  CHECK(final_error.rte_m < 0.1);
+  CHECK(final_error.rre_deg < 0.2);
+  CHECK(r.T_fine_steps.size() == 3);  // one fine level, S = 3
+  CHECK(r.source_kept + r.source_filtered == 1024);
+  CHECK(r.stage_times.size() >= 6);
+}
+
+TEST_CASE("paper preset runs Algorithm 1 on both fine levels", "[pipeline]") {
+  const auto& pair = simulated_pair();
+  eadreg::PipelineOptions options = eadreg::presets::paper();
+  options.sampling_steps = 2;
+  const eadreg::Pipeline<> pipeline(fixture_model(), options);
+  const eadreg::RegistrationResult r = pipeline.register_pair(pair.source.xyz, pair.target.xyz);
+  INFO("status " << eadreg::to_string(r.status) << ": " << r.message);
+  CHECK(r.T_target_source.allFinite());
+  if (r.status != eadreg::Status::degenerate) CHECK(r.T_fine_steps.size() == 4);  // 2 levels x S = 2
+  CHECK(r.source_kept + r.source_filtered == 256);
+}
+
+TEST_CASE("ablations: only coarse and without GMM", "[pipeline]") {
+  const auto& pair = simulated_pair();
+  eadreg::PipelineOptions options = eadreg::presets::kitti();
+  options.only_coarse = true;
+  options.use_gmm = false;
+  options.dense_refinement = false;
+  const eadreg::Pipeline<> pipeline(fixture_model(), options);
+  const eadreg::RegistrationResult r = pipeline.register_pair(pair.source.xyz, pair.target.xyz);
+  CHECK(r.T_fine_steps.empty());
+  CHECK(r.source_filtered == 0);
+  CHECK(r.target_filtered == 0);
+  CHECK(r.T_target_source.isApprox(r.T_coarse));
+}
+
+TEST_CASE("results are deterministic and the same with two threads", "[pipeline]") {
+  const auto& pair = simulated_pair();
+  eadreg::PipelineOptions options = eadreg::presets::kitti();
+  options.seed = 3;
+  const eadreg::Pipeline<> serial(fixture_model(), options);
+  const eadreg::RegistrationResult a = serial.register_pair(pair.source.xyz, pair.target.xyz);
+  const eadreg::RegistrationResult b = serial.register_pair(pair.source.xyz, pair.target.xyz);
+  CHECK(a.T_target_source == b.T_target_source);
+  options.threads = 2;
+  const eadreg::Pipeline<> parallel(fixture_model(), options);
+  CHECK(parallel.register_pair(pair.source.xyz, pair.target.xyz).T_target_source == a.T_target_source);
+  // One loaded model shared by concurrent registrations.
+  eadreg::RegistrationResult concurrent[2];
+  std::thread worker([&] { concurrent[0] = serial.register_pair(pair.source.xyz, pair.target.xyz); });
+  concurrent[1] = serial.register_pair(pair.source.xyz, pair.target.xyz);
+  worker.join();
+  CHECK(concurrent[0].T_target_source == a.T_target_source);
+  CHECK(concurrent[1].T_target_source == a.T_target_source);
+}
+
+TEST_CASE("pipeline input checks", "[pipeline]") {
+  const auto& pair = simulated_pair();
+  const eadreg::Points3f empty(3, 0);
+  CHECK_THROWS_AS(eadreg::align(empty, pair.target.xyz, {fixture_model()}), eadreg::invalid_argument);
+  eadreg::Points3f with_nan = pair.source.xyz;
+  with_nan(1, 7) = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_WITH(eadreg::align(with_nan, pair.target.xyz, {fixture_model()}), Catch::Contains("NaN"));
+  CHECK_THROWS_AS(eadreg::align(pair.source.xyz, pair.target.xyz, {nullptr}), eadreg::invalid_argument);
+  const eadreg::Points3f tiny = pair.source.xyz.leftCols(5);
+  CHECK(eadreg::align(tiny, pair.target.xyz, {fixture_model()}).status == eadreg::Status::too_few_points);
+  eadreg::PipelineOptions bad = eadreg::presets::kitti();
+  bad.threads = 0;
+  CHECK_THROWS_AS(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}), eadreg::invalid_argument);
+  // A model trained on other descriptors cannot drive this pipeline.
+  CHECK_THROWS_WITH(eadreg::Pipeline<>(eadreg::Model::from_weights(eadreg_test::fixture_weights(16))),
+                    Catch::Contains("16-d"));
+}
+
+TEST_CASE("user point types go through align()", "[pipeline]") {
+  struct XYZ {
+    float x, y, z;
+  };
+  const auto& pair = simulated_pair();
+  std::vector<XYZ> source, target;
+  for (Eigen::Index i = 0; i < pair.source.xyz.cols(); ++i) source.push_back({pair.source.xyz(0, i), pair.source.xyz(1, i), pair.source.xyz(2, i)});
+  for (Eigen::Index i = 0; i < pair.target.xyz.cols(); ++i) target.push_back({pair.target.xyz(0, i), pair.target.xyz(1, i), pair.target.xyz(2, i)});
+  const eadreg::RegistrationResult from_structs = eadreg::align(source, target, {fixture_model()});
+  const eadreg::RegistrationResult from_matrix = eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model()});
+  CHECK(from_structs.T_target_source == from_matrix.T_target_source);
+}
