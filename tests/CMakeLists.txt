@@ -17,3 +17,10 @@ foreach(std 17 20)
     EADREG_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
   catch_discover_tests(${target} TEST_PREFIX "cxx${std}: " PROPERTIES TIMEOUT 600)
 endforeach()
+
+# The eadreg CLI's tests (tests/cli). The CLI is built only with
+# EADREG_BUILD_EXAMPLES, and tools/ comes after tests/ in the top-level
+# CMakeLists.txt, so if(TARGET eadreg_cli) would still be false here.
+if(EADREG_BUILD_EXAMPLES)
+  add_subdirectory(cli)
+endif()

@@ -1,0 +1,268 @@
+#!/usr/bin/env bash
+# Tests of the eadreg command-line tool: exit codes and messages for bad
+# command lines (2) and bad or missing files (1), the eval --json schema
+# (docs/eval-json.md), register --json, and the PNG/SVG of `view`.
+#
+# usage: test_cli.sh EADREG WRITE_FIXTURE_MODEL PYTHON [EADREG_SIM]
+# Scans come from eadreg-sim when given, else from a small Python scene.
+set -u
+eadreg=$1
+write_fixture_model=$2
+python=$3
+sim=${4:-}
+
+work=$(mktemp -d "${TMPDIR:-/tmp}/eadreg_cli_test.XXXXXX")
+trap 'rm -rf "$work"' EXIT
+failures=0
+checks=0
+
+fail() {
+  echo "FAIL: $*" >&2
+  failures=$((failures + 1))
+}
+
+# expect CODE NEEDLE ARGS...: runs eadreg ARGS, requires exit code CODE and
+# NEEDLE (a fixed string) in stderr.
+expect() {
+  local code=$1 needle=$2
+  shift 2
+  checks=$((checks + 1))
+  "$eadreg" "$@" >"$work/out.txt" 2>"$work/err.txt"
+  local rc=$?
+  if [ "$rc" -ne "$code" ]; then
+    fail "eadreg $* : exit code $rc, expected $code; stderr: $(head -c 400 "$work/err.txt")"
+  elif ! grep -qF -- "$needle" "$work/err.txt"; then
+    fail "eadreg $* : stderr lacks '$needle'; stderr: $(head -c 400 "$work/err.txt")"
+  fi
+}
+
+# --- data -------------------------------------------------------------------
+"$write_fixture_model" "$work/model.eadw" || { echo "FAIL: write_fixture_model" >&2; exit 1; }
+export EADREG_MODEL="$work/model.eadw"  # tests that omit --weights still find a model
+
+root=$work/data
+if [ -n "$sim" ]; then
+  "$sim" --seed 5 --style suburban --sensor hdl64e --frames 12 --out "$root" --quiet ||
+    { echo "FAIL: eadreg-sim" >&2; exit 1; }
+else
+  # A street of walls and poles over a ground plane, seen from two poses 8 m
+  # apart; the pair list holds T_target_source.
+  "$python" - "$root" <<'EOF' || { echo "FAIL: python scene" >&2; exit 1; }
+import math, os, sys
+import numpy as np
+root = sys.argv[1]
+rng = np.random.default_rng(5)
+parts = [np.c_[rng.uniform(-40, 60, 30000), rng.uniform(-25, 25, 30000), np.full(30000, -1.7)]]
+for y in (-10.0, 10.0):
+    n = 15000
+    parts.append(np.c_[rng.uniform(-40, 60, n), np.full(n, y), rng.uniform(-1.7, 4, n)])
+for x in range(-35, 60, 9):
+    n = 600
+    a = rng.uniform(0, 2 * math.pi, n)
+    parts.append(np.c_[x + 0.2 * np.cos(a), 6 + 0.2 * np.sin(a), rng.uniform(-1.7, 3, n)])
+world = np.vstack(parts)
+world += rng.normal(0, 0.02, world.shape)
+def pose(x, yaw):
+    c, s = math.cos(yaw), math.sin(yaw)
+    T = np.eye(4); T[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]; T[0, 3] = x
+    return T
+world_source, world_target = pose(0, 0), pose(8, 0.03)
+os.makedirs(f"{root}/sequences/00/velodyne"); os.makedirs(f"{root}/pairs")
+for frame, T in ((0, world_source), (10, world_target)):
+    local = (np.linalg.inv(T) @ np.c_[world, np.ones(len(world))].T).T[:, :3]
+    local = local[np.linalg.norm(local[:, :2], axis=1) < 50]
+    np.c_[local, np.zeros(len(local))].astype("<f4").tofile(f"{root}/sequences/00/velodyne/{frame:06d}.bin")
+T_target_source = np.linalg.inv(world_target) @ world_source
+with open(f"{root}/pairs/00.txt", "w") as f:
+    f.write("0 10 " + " ".join(f"{v:.17g}" for v in T_target_source[:3].ravel()) + "\n")
+EOF
+fi
+scans=$root/sequences/00/velodyne
+src=$scans/000000.bin
+tgt=$scans/000010.bin
+pairs=$root/pairs/00.txt
+head -n 1 "$pairs" | cut -d' ' -f3- >"$work/gt.txt"  # T_target_source of pair (0, 10), 12 numbers
+
+# --- bad command lines: exit 2 ----------------------------------------------
+expect 2 "no command given"
+expect 2 "unknown command 'frobnicate'" frobnicate
+expect 2 "unknown option --bogus" register "$src" "$tgt" --bogus
+expect 2 "option --threads needs a value" register "$src" "$tgt" --threads
+expect 2 "--threads: expected an integer, found 'two'" register "$src" "$tgt" --threads two
+expect 2 "--threads: expected a value in [1, 256], found 0" register "$src" "$tgt" --threads 0
+expect 2 "--K: expected an integer, found '8x'" register "$src" "$tgt" --K 8x
+expect 2 "register needs exactly two scans" register "$src"
+expect 2 "--levels: expected counts like 256,512,1024, found 'lots'" register "$src" "$tgt" --levels lots
+expect 2 "--levels: expected counts like 256,512,1024, found '256,,1024'" eval --pairs "$pairs" --scans "$scans" --levels 256,,1024
+expect 2 "--levels: need a coarse and at least one fine level" eval --pairs "$pairs" --scans "$scans" --levels 256
+expect 2 "--preset: expected 'kitti' (default) or 'paper', found 'fast'" register "$src" "$tgt" --preset fast
+expect 2 "give the pairs with --kitti ROOT" eval
+expect 2 "use either --kitti/--seq or --pairs/--scans, not both" eval --kitti "$root" --pairs "$pairs"
+expect 2 "missing required option --scans" eval --pairs "$pairs"
+expect 2 "--limit: expected a value in [0, 1073741824], found -1" eval --pairs "$pairs" --scans "$scans" --limit -1
+expect 2 "eval takes no positional argument" eval stray --pairs "$pairs" --scans "$scans"
+expect 2 "missing required option --out" view "$src" "$tgt" --T "$work/gt.txt"
+expect 2 "--out: expected a file name ending in .png or .svg" view "$src" "$tgt" --T "$work/gt.txt" --out "$work/v.jpg"
+expect 2 "view needs exactly two scans" view "$src" --out "$work/v.png"
+expect 2 "--correspondences: expected an integer" view "$src" "$tgt" --T "$work/gt.txt" --out "$work/v.png" --correspondences many
+expect 2 "--correct-within: expected a number" view "$src" "$tgt" --T "$work/gt.txt" --out "$work/v.png" --correct-within -1
+
+# --- missing and bad files: exit 1 ------------------------------------------
+head -c 1000 "$src" >"$work/truncated.bin"
+printf 'this is not a ply file\n' >"$work/garbage.ply"
+printf 'ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 5\n' \
+  >"$work/short.ply"
+# One flipped byte in the tensor data near the end: only the checksum sees it.
+"$python" -c 'import sys; b = bytearray(open(sys.argv[1], "rb").read()); b[-40] ^= 0xFF; open(sys.argv[2], "wb").write(b)' \
+  "$work/model.eadw" "$work/corrupt.eadw"
+head -c 100 "$work/model.eadw" >"$work/truncated.eadw"
+printf '1 0 0 0\n0 1 0 0\n0 0 1\n' >"$work/eleven.txt"
+printf '2 0 0 0 0 1 0 0 0 0 1 0\n' >"$work/not_rigid.txt"
+
+expect 1 "missing.bin: cannot open" register "$work/missing.bin" "$tgt"
+expect 1 "truncated.bin: size 1000 bytes is not a multiple of 16" register "$work/truncated.bin" "$tgt"
+expect 1 "garbage.ply: line 1: expected the magic 'ply'" register "$src" "$work/garbage.ply"
+expect 1 "short.ply" register "$work/short.ply" "$tgt"
+expect 1 "corrupt.eadw: checksum" register "$src" "$tgt" --weights "$work/corrupt.eadw"
+expect 1 "truncated.eadw" register "$src" "$tgt" --weights "$work/truncated.eadw"
+expect 1 "nothere.eadw: cannot open" register "$src" "$tgt" --weights "$work/nothere.eadw"
+expect 1 "missing_pairs.txt" eval --pairs "$work/missing_pairs.txt" --scans "$scans"
+expect 1 "no scan for frame" eval --pairs "$pairs" --scans "$work"
+expect 1 "missing.bin: cannot open" view "$work/missing.bin" "$tgt" --T "$work/gt.txt" --out "$work/v.png"
+expect 1 "eleven.txt: expected 12 (3x4) or 16 (4x4) numbers" view "$src" "$tgt" --T "$work/eleven.txt" --out "$work/v.png"
+expect 1 "garbage.ply: number 1: expected a finite number" view "$src" "$tgt" --T "$work/garbage.ply" --out "$work/v.png"
+expect 1 "not_rigid.txt: the top-left 3x3 block is not a rotation" view "$src" "$tgt" --gt "$work/not_rigid.txt" --T "$work/gt.txt" --out "$work/v.png"
+expect 1 "cannot open for writing" view "$src" "$tgt" --T "$work/gt.txt" --out "$work/no/such/dir/v.png"
+
+# --- eval --json: the documented schema -------------------------------------
+checks=$((checks + 1))
+if "$eadreg" eval --pairs "$pairs" --scans "$scans" --limit 1 --json "$work/eval.json" >"$work/eval.out" 2>"$work/eval.err"; then
+  "$python" - "$work/eval.json" <<'EOF' || fail "eval --json: schema check (above)"
+import json, math, sys
+with open(sys.argv[1]) as f:
+    doc = json.load(f)
+def need(ok, what):
+    if not ok:
+        sys.exit("eval --json: " + what)
+number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)
+integer = lambda v: isinstance(v, int) and not isinstance(v, bool)
+need(isinstance(doc, dict), "top level is not an object")
+for key, check in [("pairs", integer), ("succeeded", integer), ("recall", number),
+                   ("time_median_ms", number), ("time_mean_ms", number)]:
+    need(key in doc, f"missing key {key}")
+    need(check(doc[key]), f"{key} has the wrong type: {doc[key]!r}")
+# Error statistics are over successful pairs: null exactly when none succeeded.
+for key in ("rte_mean_m", "rte_std_m", "rre_mean_deg", "rre_std_deg"):
+    need(key in doc, f"missing key {key}")
+    if doc["succeeded"] == 0:
+        need(doc[key] is None, f"{key} must be null when no pair succeeded, found {doc[key]!r}")
+    else:
+        need(number(doc[key]) and doc[key] >= 0, f"{key} must be a number >= 0, found {doc[key]!r}")
+need(0 <= doc["recall"] <= 1 and 0 <= doc["succeeded"] <= doc["pairs"], "recall/succeeded out of range")
+need(isinstance(doc.get("stage_median_ms"), dict) and doc["stage_median_ms"], "stage_median_ms is not a non-empty object")
+need(all(number(v) and v >= 0 for v in doc["stage_median_ms"].values()), "stage_median_ms values must be numbers >= 0")
+need(isinstance(doc.get("per_pair"), list), "per_pair is not an array")
+pairs = doc["per_pair"]
+need(doc["pairs"] == len(pairs) == 1, f"pairs = {doc['pairs']}, per_pair has {len(pairs)} entries, --limit 1 asked for 1")
+for p in pairs:
+    need(isinstance(p, dict), "per_pair entry is not an object")
+    for key, check in [("src", integer), ("dst", integer), ("rte_m", number), ("rre_deg", number), ("ms", number),
+                       ("status", lambda v: isinstance(v, str)), ("success", lambda v: isinstance(v, bool))]:
+        need(key in p, f"per_pair entry lacks {key}")
+        need(check(p[key]), f"per_pair {key} has the wrong type: {p[key]!r}")
+    need(p["status"] in ("ok", "too_few_points", "degenerate", "low_confidence"), f"unknown status {p['status']}")
+    need(p["rte_m"] >= 0 and p["rre_deg"] >= 0 and p["ms"] > 0, "per_pair errors/time out of range")
+need((pairs[0]["src"], pairs[0]["dst"]) == (0, 10), f"first pair is {pairs[0]['src']}, {pairs[0]['dst']}, expected 0, 10")
+# Summary and per-pair rows agree (success: RTE < 2 m and RRE < 5 deg).
+good = [p for p in pairs if p["rte_m"] < 2 and p["rre_deg"] < 5]
+need(all(p["success"] == (p in good) for p in pairs), "per_pair success disagrees with RTE < 2 m and RRE < 5 deg")
+need(doc["succeeded"] == len(good), f"succeeded = {doc['succeeded']}, per_pair shows {len(good)}")
+need(math.isclose(doc["recall"], len(good) / len(pairs)), "recall != succeeded / pairs")
+if good:
+    need(math.isclose(doc["rte_mean_m"], sum(p["rte_m"] for p in good) / len(good), rel_tol=1e-9), "rte_mean_m")
+need(math.isclose(doc["time_median_ms"], pairs[0]["ms"], rel_tol=1e-9), "time_median_ms of one pair != its ms")
+EOF
+  grep -q "RTE (m)" "$work/eval.out" || fail "eval: no table header on stdout"
+else
+  fail "eval --json exited $?: $(head -c 400 "$work/eval.err")"
+fi
+if [ -n "$sim" ]; then
+  # The KITTI layout form: frames 0..11 at interval 10 give pairs (0,10), (1,11).
+  checks=$((checks + 1))
+  if "$eadreg" eval --kitti "$root" --seq 00 --limit 2 --only-coarse --json "$work/eval2.json" >/dev/null 2>"$work/eval2.err"; then
+    "$python" -c 'import json,sys; d=json.load(open(sys.argv[1])); assert d["pairs"]==2 and [(p["src"],p["dst"]) for p in d["per_pair"]]==[(0,10),(1,11)], d' \
+      "$work/eval2.json" || fail "eval --kitti: wrong pairs in JSON"
+  else
+    fail "eval --kitti exited with an error: $(head -c 400 "$work/eval2.err")"
+  fi
+fi
+
+# --- register --json: one parseable object ----------------------------------
+checks=$((checks + 1))
+"$eadreg" register "$src" "$tgt" --json >"$work/register.json" 2>"$work/register.err"
+rc=$?
+"$python" - "$work/register.json" "$rc" <<'EOF' || fail "register --json (above); stderr: $(head -c 300 "$work/register.err")"
+import json, sys
+with open(sys.argv[1]) as f:
+    doc = json.loads(f.read())
+rc = int(sys.argv[2])
+assert isinstance(doc, dict), "not an object"
+for key in ("status", "message", "T_target_source", "coarse_confidence", "fine_confidence", "inlier_ratio", "total_ms", "stage_ms"):
+    assert key in doc, f"missing {key}"
+T = doc["T_target_source"]
+assert isinstance(T, list) and len(T) == 16 and all(isinstance(v, (int, float)) for v in T), "T_target_source: 16 numbers"
+assert T[12:] == [0, 0, 0, 1], f"bottom row {T[12:]}"
+assert isinstance(doc["stage_ms"], dict) and doc["stage_ms"], "stage_ms"
+# Exit code 0 exactly when the status is ok.
+assert (rc == 0) == (doc["status"] == "ok") and rc in (0, 1), f"exit code {rc} with status {doc['status']}"
+EOF
+
+# --- view: PNG and SVG ------------------------------------------------------
+check_png() {
+  "$python" - "$1" <<'EOF'
+import struct, sys, zlib
+data = open(sys.argv[1], "rb").read()
+assert data[:8] == b"\x89PNG\r\n\x1a\n", "bad PNG signature"
+pos, chunks = 8, []
+while pos < len(data):
+    length, kind = struct.unpack(">I4s", data[pos:pos + 8])
+    body = data[pos + 8:pos + 8 + length]
+    crc, = struct.unpack(">I", data[pos + 8 + length:pos + 12 + length])
+    assert zlib.crc32(kind + body) == crc, f"CRC of chunk {kind}"
+    chunks.append((kind, body))
+    pos += 12 + length
+assert chunks[0][0] == b"IHDR" and chunks[-1][0] == b"IEND", "IHDR first, IEND last"
+width, height, depth, colour = struct.unpack(">IIBB", chunks[0][1][:10])
+assert (width, height) == (1600, 880), f"size {width}x{height}"
+assert (depth, colour) == (8, 2), "8-bit RGB"
+pixels = zlib.decompress(b"".join(b for k, b in chunks if k == b"IDAT"))
+assert len(pixels) == height * (1 + 3 * width), "IDAT holds one filtered row per line"
+EOF
+}
+checks=$((checks + 1))
+if "$eadreg" view "$src" "$tgt" --T "$work/gt.txt" --gt "$work/gt.txt" --out "$work/view.png" >/dev/null 2>"$work/view.err"; then
+  check_png "$work/view.png" || fail "view: invalid PNG (above)"
+else
+  fail "view --T --gt PNG exited with an error: $(head -c 400 "$work/view.err")"
+fi
+checks=$((checks + 1))
+# Without --T the pair is registered with the model ($EADREG_MODEL).
+if "$eadreg" view "$src" "$tgt" --out "$work/view.svg" >/dev/null 2>"$work/view_svg.err"; then
+  "$python" - "$work/view.svg" <<'EOF' || fail "view: invalid SVG (above)"
+import sys
+import xml.etree.ElementTree as ET
+root = ET.parse(sys.argv[1]).getroot()
+ns = "{http://www.w3.org/2000/svg}"
+assert root.tag == ns + "svg", root.tag
+assert (root.get("width"), root.get("height")) == ("1600", "880")
+texts = " ".join(t.text or "" for t in root.iter(ns + "text"))
+assert "registered: status" in texts, "title lacks the registration status"
+assert "no --gt" in texts, "legend must say that correspondences are not coloured"
+assert len(list(root.iter(ns + "path"))) >= 4, "expected dot paths for both clouds in both panels"
+EOF
+else
+  fail "view SVG exited with an error: $(head -c 400 "$work/view_svg.err")"
+fi
+
+echo "cli tests: $checks checks, $failures failed"
+[ "$failures" -eq 0 ]
