@@ -24,3 +24,11 @@ endforeach()
 if(EADREG_BUILD_EXAMPLES)
   add_subdirectory(cli)
 endif()
+
+# Dump -> train -> export -> C++ golden replay -> register (tests/training_smoke.sh).
+if(TARGET eadreg_cli AND TARGET eadreg-sim)
+  add_test(NAME training_smoke
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/training_smoke.sh $<TARGET_FILE:eadreg-sim>
+                   $<TARGET_FILE:eadreg_cli> $<TARGET_FILE:eadreg_tests_cxx17> ${EADREG_PYTHON} ${PROJECT_SOURCE_DIR})
+  set_tests_properties(training_smoke PROPERTIES TIMEOUT 900)
+endif()

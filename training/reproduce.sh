@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Reproduces the shipped model (models/eadreg.eadw) from scratch:
+#   bash training/reproduce.sh [WORK]      (default WORK=build/training)
+# 1. builds the eadreg tools, 2. simulates training and validation
+# sequences, 3. dumps the KITTI training split (frames 0-55, gaps 5-15) and
+# the simulated pairs with `eadreg dump`, 4. trains with training/train.py
+# (CUDA when available, else CPU) and exports the model, golden vectors and
+# learning curves. Needs ../shared/data/kitti00 (or KITTI_ROOT); without it
+# the model is trained on simulated pairs only. docs/training.md.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+work="$(realpath -m "${1:-$root/build/training}")"
+kitti="${KITTI_ROOT:-$root/../shared/data/kitti00}"
+epochs="${EPOCHS:-5}"
+python=/usr/bin/python3
+cd "$root"
+bash scripts/install-deps.sh
+cmake -S . -B "$work/build" -DCMAKE_BUILD_TYPE=Release -DEADREG_BUILD_TESTS=OFF -DEADREG_BUILD_BENCHMARKS=OFF >/dev/null
+cmake --build "$work/build" --target eadreg_cli eadreg-sim -j "$(nproc)"
+cli="$work/build/tools/cli/eadreg"
+sim="$work/build/tools/sim/eadreg-sim"
+dump=(--levels 1024,512,1024 --radius 2.0)
+
+# Simulated sequences: seeds 31xx for training, 41xx for validation (never reused).
+if [ ! -f "$work/sim.done" ]; then
+  rm -rf "$work/sim_train" "$work/sim_val"
+  "$sim" --seed 3101 --style suburban --sensor hdl64e --frames 60 --out "$work/sim_train" --sequence 00 --quiet
+  "$sim" --seed 3102 --style urban --sensor hdl64e --frames 60 --out "$work/sim_train" --sequence 01 --quiet
+  "$sim" --seed 3103 --style rural --sensor hdl64e --frames 60 --out "$work/sim_train" --sequence 02 --quiet
+  "$sim" --seed 3104 --style suburban --sensor vlp32c --frames 60 --out "$work/sim_train" --sequence 03 --quiet
+  "$sim" --seed 4101 --style suburban --sensor hdl64e --frames 40 --out "$work/sim_val" --sequence 00 --quiet
+  "$sim" --seed 4102 --style urban --sensor os1_128 --frames 40 --out "$work/sim_val" --sequence 01 --quiet
+  touch "$work/sim.done"
+fi
+train_sets=()
+if [ ! -f "$work/dump.done" ]; then
+  rm -rf "$work/dump_"*
+  for s in 00 01 02 03; do "$cli" dump --kitti "$work/sim_train" --seq $s --out "$work/dump_sim_train" --name sim$s "${dump[@]}"; done
+  for s in 00 01; do "$cli" dump --kitti "$work/sim_val" --seq $s --out "$work/dump_sim_val" --name val$s "${dump[@]}"; done
+  if [ -d "$kitti/sequences/00" ]; then
+    "$python" training/kitti_pairs.py "$kitti" --refined "$kitti/pairs/00_train.txt" --out "$work/kitti_train_pairs.txt"
+    "$cli" dump --pairs "$work/kitti_train_pairs.txt" --scans "$kitti/sequences/00/velodyne" --out "$work/dump_kitti" --name kitti "${dump[@]}"
+  fi
+  touch "$work/dump.done"
+fi
+[ -d "$work/dump_kitti" ] && train_sets+=("$work/dump_kitti")
+train_sets+=("$work/dump_sim_train")
+"$python" training/train.py --train "${train_sets[@]}" --val "$work/dump_sim_val" --out "$work/eadreg.eadw" \
+  --epochs "$epochs" --batch 8 --threads "$(nproc)" --curves "$work/curves.json"
+"$python" training/plot_curves.py "$work/curves.json" "$work/learning_curves.png"
+echo "model: $work/eadreg.eadw (copy it with its .golden.eadw to models/ to ship it)"
