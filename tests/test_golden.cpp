@@ -107,7 +107,22 @@ TEST_CASE("golden vectors from training replay through the C++ stages", "[golden
 
   const eadreg::Candidates theirs = candidates_from(python_ids, ours.source_indices, ours.kept_target_indices);
   const Eigen::MatrixXf features = eadreg::coarse_features(src.ref(), tgt.ref(), theirs);
-  CHECK(relative_error(features, columns_of(g.matrix("coarse.input"), ours.source_indices, K)) <= 1e-5);
+  {
+    // Python stored the columns of its first sources only (file size).
+    const Eigen::MatrixXf head = g.matrix("coarse.input_head");
+    std::vector<std::uint32_t> head_sources;
+    std::vector<Eigen::Index> positions;
+    for (std::size_t i = 0; i < ours.source_indices.size(); ++i)
+      if (static_cast<Eigen::Index>(ours.source_indices[i] + 1) * K <= head.cols()) {
+        head_sources.push_back(ours.source_indices[i]);
+        positions.push_back(static_cast<Eigen::Index>(i));
+      }
+    REQUIRE(!head_sources.empty());
+    Eigen::MatrixXf ours_head(features.rows(), static_cast<Eigen::Index>(positions.size()) * K);
+    for (std::size_t j = 0; j < positions.size(); ++j)
+      ours_head.middleCols(static_cast<Eigen::Index>(j) * K, K) = features.middleCols(positions[j] * K, K);
+    CHECK(relative_error(ours_head, columns_of(head, head_sources, K)) <= 1e-5);
+  }
   const eadreg::CorrespondenceOutput coarse = model->coarse().forward(features, K);
   const auto rows_of = [&](const Eigen::MatrixXf& nk) {  // python (N, K) -> K x N' for kept sources
     Eigen::MatrixXf out(K, static_cast<Eigen::Index>(ours.source_indices.size()));

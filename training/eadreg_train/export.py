@@ -8,6 +8,8 @@ from .model import folded_tensors
 from .stages import coarse_stage, fine_stage
 from .weights import WeightsFile
 
+GOLDEN_SOURCES = 64
+
 
 def export_model(path, coarse_net, fine_net, cfg, args, D, levels, dataset):
     w = WeightsFile(path)
@@ -49,7 +51,8 @@ def write_golden(path, coarse_net, fine_net, cfg, args, levels, dataset):
         tx, td, tu = (batch[f'tgt_{levels[0]}_{w}'] for w in ('xyz', 'desc', 'unc'))
         x, _ = features.coarse_features(sx, tx, sd, td, su, tu, c['idx'], batch['src_keep'], batch['tgt_keep'])
         g.add_tensor('coarse.candidates', c['idx'][0].float().numpy())
-        g.add_tensor('coarse.input', x[0].numpy())
+        # The first GOLDEN_SOURCES source points' columns keep the file small.
+        g.add_tensor('coarse.input_head', x[0, :, :GOLDEN_SOURCES * cfg['K_coarse']].numpy())
         logits, weights, conf = coarse_net(x, cfg['K_coarse'])
         g.add_tensor('coarse.logits', logits[0].numpy())
         g.add_tensor('coarse.weights', weights[0].numpy())
@@ -79,3 +82,38 @@ def write_golden(path, coarse_net, fine_net, cfg, args, levels, dataset):
         T[:3, 3] = record['t'][0].numpy()
         g.add_tensor('fine.T', T)
     g.save(path)
+
+
+def load_folded(path):
+    """Networks rebuilt from an exported (folded) model, batch norm as the
+    identity, so golden vectors can be regenerated from a shipped file."""
+    from .model import CorrespondenceNet
+    w = WeightsFile.load(path)
+
+    def build(prefix):
+        trunk = []
+        while f'{prefix}.trunk.{len(trunk)}.weight' in w.tensors:
+            trunk.append(w.tensors[f'{prefix}.trunk.{len(trunk)}.weight'].shape[0])
+        conf = []
+        while f'{prefix}.confidence.{len(conf) + 1}.weight' in w.tensors:
+            conf.append(w.tensors[f'{prefix}.confidence.{len(conf)}.weight'].shape[0])
+        net = CorrespondenceNet(w.tensors[f'{prefix}.trunk.0.weight'].shape[1], tuple(trunk), tuple(conf))
+        with torch.no_grad():
+            layers = [(layer, f'{prefix}.trunk.{i}') for i, layer in enumerate(net.trunk)]
+            layers += [(layer, f'{prefix}.confidence.{i}') for i, layer in enumerate(net.confidence)]
+            for layer, name in layers:
+                layer[0].weight.copy_(torch.from_numpy(w.tensors[name + '.weight']).unsqueeze(-1))
+                layer[0].bias.copy_(torch.from_numpy(w.tensors[name + '.bias']))
+                bn = layer[1]
+                bn.weight.fill_(1.0)
+                bn.bias.zero_()
+                bn.running_mean.zero_()
+                bn.running_var.fill_(1.0 - bn.eps)
+            net.logit.weight.copy_(torch.from_numpy(w.tensors[f'{prefix}.logit.weight']).unsqueeze(-1))
+            net.logit.bias.copy_(torch.from_numpy(w.tensors[f'{prefix}.logit.bias']))
+            j = len(conf)
+            net.confidence_out.weight.copy_(torch.from_numpy(w.tensors[f'{prefix}.confidence.{j}.weight']).unsqueeze(-1))
+            net.confidence_out.bias.copy_(torch.from_numpy(w.tensors[f'{prefix}.confidence.{j}.bias']))
+        return net.eval()
+
+    return w, build('coarse'), build('fine')
