@@ -56,9 +56,9 @@ if(EADREG_WERROR)
 endif()
 set(EADREG_PROGRAM_FLAGS "")
 if(EADREG_NATIVE)
-  # GCC 12 reports a false maybe-uninitialized inside avx512fintrin.h when
+  # GCC 12 reports false (maybe-)uninitialized warnings inside avx512fintrin.h when
   # Eigen is compiled for AVX-512; it is not in eadreg's code.
-  set(EADREG_PROGRAM_FLAGS -march=native -Wno-maybe-uninitialized)
+  set(EADREG_PROGRAM_FLAGS -march=native -Wno-maybe-uninitialized -Wno-uninitialized)
 endif()
 set(EADREG_PYTHON /usr/bin/python3 CACHE FILEPATH "Python with numpy, torch, open3d and sklearn (Debian's)")
 

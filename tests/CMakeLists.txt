@@ -10,7 +10,9 @@ foreach(std 17 20)
   add_executable(${target} test_main.cpp ${EADREG_TEST_SOURCES})
   set_target_properties(${target} PROPERTIES CXX_STANDARD ${std} CXX_STANDARD_REQUIRED ON CXX_EXTENSIONS OFF)
   target_link_libraries(${target} PRIVATE eadreg::eadreg Catch2::Catch2)
-  target_compile_options(${target} PRIVATE ${EADREG_WARNINGS})
+  # -O1: the suite compiles twice (C++17 and C++20) on 2-core CI machines,
+  # and the optimisation level costs far more compile time than run time.
+  target_compile_options(${target} PRIVATE ${EADREG_WARNINGS} -O1)
   target_compile_definitions(${target} PRIVATE
     EADREG_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     EADREG_PYTHON="${EADREG_PYTHON}"

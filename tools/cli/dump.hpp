@@ -48,7 +48,7 @@ inline void write_mask(const std::string& path, const std::vector<bool>& mask) {
 inline int cmd_dump(const std::vector<std::string>& argv) {
   const Args args(argv,
                   {"kitti", "seq", "interval", "pairs", "scans", "out", "levels", "copies", "augment-yaw", "augment-tilt",
-                   "seed", "clusters", "name", "radius"},
+                   "seed", "clusters", "name", "radius", "bgmm-distance"},
                   {});
   if (!args.positional().empty()) throw usage_error("dump takes no positional argument, found '" + args.positional()[0] + "'");
   const std::vector<PairJob> jobs = pair_jobs(args);
@@ -69,6 +69,14 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
   FpfhDescriptor descriptor;
   BgmmFilter<MeanDistance> filter;
   filter.fitter.options.components = options.gmm_components;
+  // Component distance of eq. 2: between means (the paper) or Bhattacharyya.
+  const std::string distance = args.get("bgmm-distance", "mean");
+  if (distance != "mean" && distance != "bhattacharyya") {
+    throw usage_error("--bgmm-distance: expected 'mean' or 'bhattacharyya', found '" + distance + "'");
+  }
+  const bool bhattacharyya = distance == "bhattacharyya";
+  BgmmFilter<BhattacharyyaDistance> shape_filter;
+  shape_filter.fitter = filter.fitter;
 
   std::filesystem::create_directories(out);
   Progress progress(jobs.size() * static_cast<std::size_t>(copies));
@@ -92,7 +100,8 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
         progress.advance();
         continue;
       }
-      const OutlierFilterResult kept = filter.filter(s.levels[0].points, t.levels[0].points);
+      const OutlierFilterResult kept = bhattacharyya ? shape_filter.filter(s.levels[0].points, t.levels[0].points)
+                                                     : filter.filter(s.levels[0].points, t.levels[0].points);
       char leaf[96];
       std::snprintf(leaf, sizeof leaf, "%s_%06zu_%06zu_%02d", name.c_str(), job.source, job.target, copy);
       const std::string dir = out + "/" + leaf;

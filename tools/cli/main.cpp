@@ -32,6 +32,7 @@ const char* kUsage =
     "              [--clusters J] [--preset kitti|paper] [--limit N] [--json OUT]\n"
     "  eadreg dump (--kitti ROOT --seq SS [--interval 10] | --pairs FILE --scans DIR) --out DIR\n"
     "              [--levels 256,512,1024] [--copies N] [--augment-yaw DEG] [--augment-tilt DEG] [--seed S]\n"
+    "              [--radius R] [--bgmm-distance mean|bhattacharyya]\n"
     "pipeline options: --preset kitti|paper --K n --fine-K n --steps S --clusters J --levels 256,512,1024\n"
     "                  --radius R (FPFH, m) --only-coarse --no-gmm --seed S\n"
     "  eadreg view SRC TGT --out FILE.png|svg [--T F] [--gt F] [--weights F] [--correspondences N]\n"
