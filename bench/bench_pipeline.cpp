@@ -1,0 +1,103 @@
+// The whole pipeline and its stages on a simulated HDL-64E pair (~120k raw
+// points per scan, 16384 after preprocessing), with the shipped model.
+#include <benchmark/benchmark.h>
+
+#include <random>
+
+#include <eadreg/eadreg.hpp>
+#include <eadreg/sim/simulator.hpp>
+
+namespace {
+
+const eadreg::sim::ScanPair& pair() {
+  static const eadreg::sim::ScanPair p = [] {
+    eadreg::sim::SimConfig config;
+    config.seed = 5;
+    return eadreg::sim::make_pair(config, 0, 10);
+  }();
+  return p;
+}
+
+std::shared_ptr<const eadreg::Model> model() {
+  static const auto m = eadreg::Model::load(EADREG_BENCH_MODEL);
+  return m;
+}
+
+eadreg::PipelineOptions preset(int which) { return which == 0 ? eadreg::presets::kitti() : eadreg::presets::paper(); }
+
+void BM_Pipeline(benchmark::State& state) {
+  eadreg::PipelineOptions options = preset(static_cast<int>(state.range(0)));
+  options.threads = static_cast<int>(state.range(1));
+  const eadreg::Pipeline<> pipeline(model(), options);
+  for (auto _ : state) benchmark::DoNotOptimize(pipeline.register_pair(pair().source.xyz, pair().target.xyz));
+}
+BENCHMARK(BM_Pipeline)->ArgNames({"paper", "threads"})->Args({0, 1})->Args({0, 2})->Args({1, 1})->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_Preprocess(benchmark::State& state) {
+  const eadreg::Preprocessor sampler;
+  for (auto _ : state) benchmark::DoNotOptimize(sampler(pair().source.xyz, 1));
+}
+BENCHMARK(BM_Preprocess)->Unit(benchmark::kMillisecond);
+
+void BM_Describe(benchmark::State& state) {
+  const eadreg::Pipeline<> pipeline(model(), eadreg::presets::kitti());
+  for (auto _ : state) benchmark::DoNotOptimize(pipeline.describe(pair().source.xyz, 1));
+}
+BENCHMARK(BM_Describe)->Unit(benchmark::kMillisecond);
+
+/// Coarse stage (eq. 3-8) and one fine level of Algorithm 1 (S = 3) on
+/// described clouds.
+struct Described {
+  eadreg::CloudFeatures source, target;
+  Described() {
+    const eadreg::Pipeline<> pipeline(model(), eadreg::presets::kitti());
+    source = pipeline.describe(pair().source.xyz, 1);
+    target = pipeline.describe(pair().target.xyz, 2);
+  }
+};
+const Described& described() {
+  static const Described d;
+  return d;
+}
+
+void BM_CoarsePredictor(benchmark::State& state) {
+  const auto& d = described();
+  const std::vector<bool> all(static_cast<std::size_t>(d.source.levels[0].points.cols()), true);
+  const eadreg::CoarsePredictor predictor;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(predictor.predict(d.source.levels[0].ref(), d.target.levels[0].ref(), all, all, 8, model()->coarse()));
+  }
+}
+BENCHMARK(BM_CoarsePredictor)->Unit(benchmark::kMillisecond);
+
+void BM_DdimLoop(benchmark::State& state) {
+  const auto& d = described();
+  const eadreg::KdTree3f tree(d.target.levels[1].points);
+  const eadreg::DdimScheduler scheduler(model()->hyper().training_steps);
+  eadreg::FineStepSettings settings;
+  settings.sampling_steps = static_cast<int>(state.range(0));
+  settings.time_embedding_dim = model()->hyper().time_embedding_dim;
+  settings.logit_scale = static_cast<float>(model()->hyper().fine_logit_scale);
+  const eadreg::AutoregressiveDdimRefiner refiner;
+  for (auto _ : state) {
+    std::mt19937_64 rng(1);
+    benchmark::DoNotOptimize(refiner.refine_level(d.source.levels[1].ref(), d.target.levels[1].ref(), tree, pair().T_target_source,
+                                                  model()->fine(), scheduler, settings, rng));
+  }
+}
+BENCHMARK(BM_DdimLoop)->ArgName("S")->Arg(1)->Arg(3)->Unit(benchmark::kMillisecond);
+
+void BM_DenseRefinement(benchmark::State& state) {
+  const auto& d = described();
+  const eadreg::FpfhDescriptor descriptor;
+  const eadreg::PointToPlaneIcp icp;
+  for (auto _ : state) {
+    const eadreg::Points3f normals = eadreg::estimate_normals(*d.target.dense_tree, descriptor.normals);
+    benchmark::DoNotOptimize(icp.refine(d.source.dense, *d.target.dense_tree, normals, pair().T_target_source));
+  }
+}
+BENCHMARK(BM_DenseRefinement)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
