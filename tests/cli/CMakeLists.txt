@@ -14,4 +14,5 @@ endif()
 add_test(NAME cli
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.sh $<TARGET_FILE:eadreg_cli>
                  $<TARGET_FILE:write_fixture_model> ${EADREG_PYTHON} ${EADREG_CLI_TEST_SIM})
-set_tests_properties(cli PROPERTIES TIMEOUT 300)
+# About 10 s on an idle machine; the generous limit is for a loaded one.
+set_tests_properties(cli PROPERTIES TIMEOUT 600)

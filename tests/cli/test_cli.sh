@@ -136,7 +136,9 @@ expect 1 "cannot open for writing" view "$src" "$tgt" --T "$work/gt.txt" --out "
 
 # --- eval --json: the documented schema -------------------------------------
 checks=$((checks + 1))
-if "$eadreg" eval --pairs "$pairs" --scans "$scans" --limit 1 --json "$work/eval.json" >"$work/eval.out" 2>"$work/eval.err"; then
+"$eadreg" eval --pairs "$pairs" --scans "$scans" --limit 1 --json "$work/eval.json" >"$work/eval.out" 2>"$work/eval.err"
+rc=$?
+if [ "$rc" -eq 0 ]; then
   "$python" - "$work/eval.json" <<'EOF' || fail "eval --json: schema check (above)"
 import json, math, sys
 with open(sys.argv[1]) as f:
@@ -184,16 +186,18 @@ need(math.isclose(doc["time_median_ms"], pairs[0]["ms"], rel_tol=1e-9), "time_me
 EOF
   grep -q "RTE (m)" "$work/eval.out" || fail "eval: no table header on stdout"
 else
-  fail "eval --json exited $?: $(head -c 400 "$work/eval.err")"
+  fail "eval --json exited with $rc: $(tail -c 400 "$work/eval.err")"
 fi
 if [ -n "$sim" ]; then
   # The KITTI layout form: frames 0..11 at interval 10 give pairs (0,10), (1,11).
   checks=$((checks + 1))
-  if "$eadreg" eval --kitti "$root" --seq 00 --limit 2 --only-coarse --json "$work/eval2.json" >/dev/null 2>"$work/eval2.err"; then
+  "$eadreg" eval --kitti "$root" --seq 00 --limit 2 --only-coarse --json "$work/eval2.json" >/dev/null 2>"$work/eval2.err"
+  rc=$?
+  if [ "$rc" -eq 0 ]; then
     "$python" -c 'import json,sys; d=json.load(open(sys.argv[1])); assert d["pairs"]==2 and [(p["src"],p["dst"]) for p in d["per_pair"]]==[(0,10),(1,11)], d' \
       "$work/eval2.json" || fail "eval --kitti: wrong pairs in JSON"
   else
-    fail "eval --kitti exited with an error: $(head -c 400 "$work/eval2.err")"
+    fail "eval --kitti exited with $rc: $(tail -c 400 "$work/eval2.err")"
   fi
 fi
 
@@ -240,14 +244,18 @@ assert len(pixels) == height * (1 + 3 * width), "IDAT holds one filtered row per
 EOF
 }
 checks=$((checks + 1))
-if "$eadreg" view "$src" "$tgt" --T "$work/gt.txt" --gt "$work/gt.txt" --out "$work/view.png" >/dev/null 2>"$work/view.err"; then
+"$eadreg" view "$src" "$tgt" --T "$work/gt.txt" --gt "$work/gt.txt" --out "$work/view.png" >/dev/null 2>"$work/view.err"
+rc=$?
+if [ "$rc" -eq 0 ]; then
   check_png "$work/view.png" || fail "view: invalid PNG (above)"
 else
-  fail "view --T --gt PNG exited with an error: $(head -c 400 "$work/view.err")"
+  fail "view --T --gt PNG exited with $rc: $(tail -c 400 "$work/view.err")"
 fi
 checks=$((checks + 1))
 # Without --T the pair is registered with the model ($EADREG_MODEL).
-if "$eadreg" view "$src" "$tgt" --out "$work/view.svg" >/dev/null 2>"$work/view_svg.err"; then
+"$eadreg" view "$src" "$tgt" --out "$work/view.svg" >/dev/null 2>"$work/view_svg.err"
+rc=$?
+if [ "$rc" -eq 0 ]; then
   "$python" - "$work/view.svg" <<'EOF' || fail "view: invalid SVG (above)"
 import sys
 import xml.etree.ElementTree as ET
@@ -261,7 +269,7 @@ assert "no --gt" in texts, "legend must say that correspondences are not coloure
 assert len(list(root.iter(ns + "path"))) >= 4, "expected dot paths for both clouds in both panels"
 EOF
 else
-  fail "view SVG exited with an error: $(head -c 400 "$work/view_svg.err")"
+  fail "view SVG exited with $rc: $(tail -c 400 "$work/view_svg.err")"
 fi
 
 echo "cli tests: $checks checks, $failures failed"
