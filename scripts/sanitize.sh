@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# The sanitizer and fuzzing step of CI (docs/robustness.md):
+#   asan  the Catch2 suite (C++17 only) built with g++ -O1
+#         -fsanitize=address,undefined into build/asan and run; any ASan or
+#         UBSan report stops it (halt_on_error=1);
+#   tsan  test_robustness.cpp's [concurrency] tests built with
+#         -fsanitize=thread into build/tsan and run;
+#   fuzz  scripts/fuzz.sh: every libFuzzer target for EADREG_FUZZ_SECONDS
+#         seconds (default 60).
+# Prints the wall time of each step and fails on the first failing one.
+#
+#   scripts/sanitize.sh [asan] [tsan] [fuzz]      (default: all three, in that order)
+#
+# EADREG_ASAN_FILTER: Catch2 test spec for the ASan run (default: every test).
+# EADREG_SANITIZE_CXX: the compiler for asan and tsan (default g++).
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+
+steps=("$@")
+[ ${#steps[@]} -gt 0 ] || steps=(asan tsan fuzz)
+for s in "${steps[@]}"; do
+  case "$s" in asan|tsan|fuzz) ;; *) echo "sanitize.sh: unknown step '$s' (asan, tsan, fuzz)" >&2; exit 2 ;; esac
+done
+
+cxx="${EADREG_SANITIZE_CXX:-g++}"
+jobs="$(nproc)"
+eigen_inc="$(pkg-config --cflags-only-I eigen3 2>/dev/null || echo -I/usr/include/eigen3)"
+# Under the sanitizers a report must fail the run, not scroll by.
+export ASAN_OPTIONS="halt_on_error=1:abort_on_error=1:detect_leaks=1:strict_init_order=1"
+export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1"
+export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1"
+
+# GCC 12's TSan runtime cannot map its shadow memory when the kernel
+# randomises mmap with more than 28 bits; run without ASLR then.
+no_aslr=()
+if [ "$(cat /proc/sys/vm/mmap_rnd_bits 2>/dev/null || echo 28)" -gt 28 ] && command -v setarch >/dev/null 2>&1; then
+  no_aslr=(setarch "$(uname -m)" -R)
+fi
+
+step_asan() {
+  local build="$root/build/asan"
+  local flags="-O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined"
+  # Build type "Sanitize" has no flags of its own: only the ones above.
+  cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Sanitize -DCMAKE_CXX_COMPILER="$cxx" \
+    -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" \
+    -DEADREG_BUILD_TESTS=ON -DEADREG_BUILD_EXAMPLES=OFF -DEADREG_BUILD_BENCHMARKS=OFF -DEADREG_NATIVE=OFF >/dev/null
+  cmake --build "$build" --target eadreg_tests_cxx17 -j "$jobs"
+  local spec=()
+  [ -z "${EADREG_ASAN_FILTER:-}" ] || spec=("$EADREG_ASAN_FILTER")
+  "$build/tests/eadreg_tests_cxx17" "${spec[@]}"
+}
+
+step_tsan() {
+  local build="$root/build/tsan"
+  mkdir -p "$build"
+  local flags=(-std=c++17 -O1 -g -fno-omit-frame-pointer -fsanitize=thread -Wall -Wextra -Wpedantic
+               -I"$root/include" $eigen_inc)
+  # Catch2's main is big and never changes: compile it once.
+  [ -f "$build/test_main.o" ] || "$cxx" "${flags[@]}" -c tests/test_main.cpp -o "$build/test_main.o"
+  "$cxx" "${flags[@]}" -c tests/test_robustness.cpp -o "$build/test_robustness.o"
+  "$cxx" -fsanitize=thread "$build/test_main.o" "$build/test_robustness.o" -o "$build/eadreg_tsan_tests" -lpthread
+  "${no_aslr[@]}" "$build/eadreg_tsan_tests" "[concurrency]"
+}
+
+step_fuzz() {
+  bash scripts/fuzz.sh "${EADREG_FUZZ_SECONDS:-60}"
+}
+
+summary=()
+for s in "${steps[@]}"; do
+  echo "== sanitize.sh: $s"
+  start=$(date +%s)
+  "step_$s"
+  summary+=("$s $(( $(date +%s) - start ))s")
+done
+echo "== sanitize.sh: done (${summary[*]})"

@@ -1,0 +1,711 @@
+// The bad-input table of docs/robustness.md: one TEST_CASE per row, named
+// after it, against the public API (eadreg::align, Pipeline::register_pair,
+// Model::load, the KITTI reader). Then concurrency and determinism
+// ([concurrency], also run under ThreadSanitizer by scripts/sanitize.sh).
+//
+// Rows where the library does not yet do what the table requires are tagged
+// [!shouldfail][known-gap]: they run and must fail today; when the library is
+// fixed they start failing CI, so drop the tag and update docs/robustness.md.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <exception>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <memory>
+#include <random>
+#include <string>
+#include <thread>
+#include <variant>
+#include <vector>
+
+#include <unistd.h>
+
+#include <eadreg/eadreg.hpp>
+#include <eadreg/io/kitti_bin.hpp>
+#include <eadreg/sim/simulator.hpp>
+
+#include "fixture_model.hpp"
+
+namespace {
+
+using eadreg::Points3d;
+using eadreg::Points3f;
+using eadreg::RegistrationResult;
+using eadreg::Status;
+using eadreg::Transform;
+
+std::shared_ptr<const eadreg::Model> fixture_model() {
+  static const std::shared_ptr<const eadreg::Model> model = eadreg::Model::from_weights(eadreg_test::fixture_weights());
+  return model;
+}
+
+eadreg::AlignOptions default_options() {
+  eadreg::AlignOptions o;
+  o.model = fixture_model();
+  return o;
+}
+
+double rte(const Transform& estimate, const Transform& truth) {
+  return eadreg::relative_translation_error_m(estimate, truth);
+}
+double rre(const Transform& estimate, const Transform& truth) {
+  return eadreg::relative_rotation_error_deg(estimate, truth);
+}
+
+Transform translation(const Eigen::Vector3d& t) {
+  Transform T = Transform::Identity();
+  T.topRightCorner<3, 1>() = t;
+  return T;
+}
+
+Transform pose(double x, double y, double z, double yaw_deg) {
+  Transform T = translation({x, y, z});
+  T.topLeftCorner<3, 3>() = Eigen::AngleAxisd(eadreg::detail::degrees_to_radians(yaw_deg), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  return T;
+}
+
+/// The shared realistic pair: suburban scene, HDL-64E, frames 0 -> 5.
+const eadreg::sim::ScanPair& suburban_pair() {
+  static const eadreg::sim::ScanPair pair = [] {
+    eadreg::sim::SimConfig config;
+    config.seed = 3;
+    return eadreg::sim::make_pair(config, 0, 5);
+  }();
+  return pair;
+}
+
+/// Points in a w x w x w cube, seeded.
+Points3f random_cube(Eigen::Index n, float w, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<float> u(-w / 2, w / 2);
+  Points3f p(3, n);
+  for (Eigen::Index i = 0; i < n; ++i) p.col(i) << u(rng), u(rng), u(rng);
+  return p;
+}
+
+/// An infinite plane of the world: normal . x = offset.
+struct Plane {
+  Eigen::Vector3d normal;
+  double offset;
+};
+
+/// Casts the HDL-64E's beams (1000 azimuths per ring, its range noise and
+/// limits) from `T_world_sensor` onto planes; points in the sensor frame.
+/// Scenes made only of planes are the textbook degenerate cases.
+Points3f scan_planes(const std::vector<Plane>& planes, const Transform& T_world_sensor, std::uint64_t seed) {
+  const eadreg::sim::SensorModel sensor = eadreg::sim::sensor_model(eadreg::sim::SensorKind::hdl64e);
+  const Eigen::Matrix3d R = T_world_sensor.topLeftCorner<3, 3>();
+  const Eigen::Vector3d origin = T_world_sensor.topRightCorner<3, 1>();
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> noise(0.0, sensor.range_noise_sigma);
+  constexpr int kAzimuths = 1000;
+  std::vector<Eigen::Vector3f> points;
+  for (double elevation_deg : sensor.elevation_deg) {
+    const double e = eadreg::detail::degrees_to_radians(elevation_deg);
+    for (int a = 0; a < kAzimuths; ++a) {
+      const double az = 2.0 * eadreg::detail::kPi * a / kAzimuths;
+      const Eigen::Vector3d dir_sensor(std::cos(e) * std::cos(az), std::cos(e) * std::sin(az), std::sin(e));
+      const Eigen::Vector3d dir_world = R * dir_sensor;
+      double range = std::numeric_limits<double>::infinity();
+      for (const Plane& plane : planes) {
+        const double along = plane.normal.dot(dir_world);
+        if (std::abs(along) < 1e-9) continue;
+        const double t = (plane.offset - plane.normal.dot(origin)) / along;
+        if (t > sensor.min_range && t < range) range = t;
+      }
+      if (!(range < sensor.max_range)) continue;
+      points.push_back(((range + noise(rng)) * dir_sensor).cast<float>());
+    }
+  }
+  Points3f out(3, static_cast<Eigen::Index>(points.size()));
+  for (std::size_t i = 0; i < points.size(); ++i) out.col(static_cast<Eigen::Index>(i)) = points[i];
+  return out;
+}
+
+/// Exact comparison of everything a registration reports (timings aside).
+void require_bit_identical(const RegistrationResult& a, const RegistrationResult& b) {
+  REQUIRE(a.status == b.status);
+  REQUIRE(a.message == b.message);
+  REQUIRE(a.T_target_source == b.T_target_source);
+  REQUIRE(a.T_coarse == b.T_coarse);
+  REQUIRE(a.T_fine_steps.size() == b.T_fine_steps.size());
+  for (std::size_t i = 0; i < a.T_fine_steps.size(); ++i) REQUIRE(a.T_fine_steps[i] == b.T_fine_steps[i]);
+  REQUIRE(a.coarse_confidence == b.coarse_confidence);
+  REQUIRE(a.fine_confidence == b.fine_confidence);
+  REQUIRE(a.inlier_ratio == b.inlier_ratio);
+  REQUIRE(a.source_points == b.source_points);
+  REQUIRE(a.target_points == b.target_points);
+  REQUIRE(a.source_kept == b.source_kept);
+  REQUIRE(a.target_kept == b.target_kept);
+}
+
+/// A unique scratch directory, removed at scope exit.
+struct TempDir {
+  std::filesystem::path path;
+  TempDir() {
+    static int counter = 0;
+    path = std::filesystem::temp_directory_path() /
+           ("eadreg_robustness_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+    std::filesystem::create_directories(path);
+  }
+  ~TempDir() {
+    std::error_code ignored;
+    std::filesystem::remove_all(path, ignored);
+  }
+  std::string file(const std::string& name) const { return (path / name).string(); }
+};
+
+void write_bytes(const std::string& path, const std::vector<unsigned char>& bytes) {
+  std::ofstream out(path, std::ios::binary);
+  out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+  REQUIRE(out.good());
+}
+
+/// A copy of `in` whose tensor `tensor_name` has `shape` instead (values 0.1).
+eadreg::WeightsFile with_tensor_shape(const eadreg::WeightsFile& in, const std::string& tensor_name,
+                                      const std::vector<std::int64_t>& shape) {
+  eadreg::WeightsFile out(in.name());
+  for (const auto& [key, value] : in.hyper_parameters()) {
+    if (const auto* i = std::get_if<std::int64_t>(&value)) {
+      out.set_int(key, *i);
+    } else if (const auto* d = std::get_if<double>(&value)) {
+      out.set_float(key, *d);
+    } else if (const auto* s = std::get_if<std::string>(&value)) {
+      out.set_string(key, *s);
+    } else {
+      out.set_int_list(key, std::get<std::vector<std::int64_t>>(value));
+    }
+  }
+  for (const auto& t : in.tensors()) {
+    if (t.name != tensor_name) {
+      out.add_tensor(t.name, t.shape, t.values);
+      continue;
+    }
+    std::size_t n = 1;
+    for (std::int64_t d : shape) n *= static_cast<std::size_t>(d);
+    out.add_tensor(t.name, shape, std::vector<float>(n, 0.1f));
+  }
+  return out;
+}
+
+}  // namespace
+
+// ---- rows of docs/robustness.md ---------------------------------------------
+
+TEST_CASE("robustness: empty clouds", "[robustness]") {
+  const Points3f empty(3, 0);
+  const Points3f cloud = random_cube(500, 20.0f, 1);
+  CHECK_THROWS_MATCHES(eadreg::align(empty, cloud, default_options()), eadreg::invalid_argument,
+                       Catch::Matchers::Message("register_pair (source): expected at least 1 points, found 0"));
+  CHECK_THROWS_MATCHES(eadreg::align(cloud, empty, default_options()), eadreg::invalid_argument,
+                       Catch::Matchers::Message("register_pair (target): expected at least 1 points, found 0"));
+  const std::vector<Eigen::Vector3d> empty_vector;
+  CHECK_THROWS_AS(eadreg::align(empty_vector, empty_vector, default_options()), eadreg::invalid_argument);
+  // No model is misuse too, caught before any work.
+  CHECK_THROWS_WITH(eadreg::align(cloud, cloud, eadreg::AlignOptions{}), Catch::Contains("AlignOptions::model is empty"));
+}
+
+TEST_CASE("robustness: clouds of 1 to 10 points", "[robustness]") {
+  for (Eigen::Index n = 1; n <= 10; ++n) {
+    INFO("points: " << n);
+    const Points3f tiny = random_cube(n, 20.0f, static_cast<std::uint64_t>(n));
+    const RegistrationResult r = eadreg::align(tiny, tiny, default_options());
+    CHECK(r.status == Status::too_few_points);
+    CHECK(r.source_points == n);
+    CHECK_THAT(r.message, Catch::Contains("at least 100 are needed"));
+    CHECK(r.T_target_source == Transform::Identity());
+  }
+  // One tiny cloud against a real scan: the real one is processed, the status
+  // still names the tiny one.
+  const RegistrationResult r = eadreg::align(random_cube(5, 20.0f, 5), suburban_pair().target.xyz, default_options());
+  CHECK(r.status == Status::too_few_points);
+  CHECK(r.source_points == 5);
+  CHECK(r.target_points > 1000);
+  CHECK_THAT(r.message, Catch::Contains("the source has 5"));
+}
+
+TEST_CASE("robustness: all points identical", "[robustness]") {
+  const Points3f same = Points3f::Constant(3, 20000, 7.5f);
+  const RegistrationResult r = eadreg::align(same, same, default_options());
+  CHECK(r.status == Status::too_few_points);
+  CHECK(r.source_points == 1);  // one voxel
+  CHECK(r.target_points == 1);
+  CHECK_THAT(r.message, Catch::Contains("1 distinct points"));
+  CHECK(r.T_target_source == Transform::Identity());
+}
+
+namespace {
+/// 40 m of a straight line (133 voxels, above min_points); 4096 dense
+/// points instead of 16384 because FPFH on a line padded by repetition is
+/// slow (docs/robustness.md).
+const RegistrationResult& collinear_result() {
+  static const RegistrationResult r = [] {
+    Points3f line(3, 4000);
+    for (Eigen::Index i = 0; i < line.cols(); ++i) {
+      const float s = 0.01f * static_cast<float>(i);
+      line.col(i) << s, 0.5f * s, 0.1f * s;
+    }
+    const Transform T_target_source = translation({1.0, 0.5, 0.1});
+    const Points3f moved = eadreg::transform_points(T_target_source, line);
+    eadreg::Pipeline<> pipeline(fixture_model(), eadreg::presets::kitti());
+    pipeline.sampler.point_count = 4096;
+    return pipeline.register_pair(line, moved);
+  }();
+  return r;
+}
+}  // namespace
+
+TEST_CASE("robustness: collinear points", "[robustness]") {
+  const RegistrationResult& r = collinear_result();
+  INFO(eadreg::to_string(r.status) << ": " << r.message);
+  CHECK(r.source_points > 100);
+  CHECK(r.status != Status::ok);
+  CHECK(r.T_target_source.allFinite());
+}
+
+TEST_CASE("robustness: collinear points are reported as degenerate", "[robustness][!shouldfail][known-gap]") {
+  // Today: low_confidence from the coarse consistency gate; nothing tests
+  // the shape of the cloud itself (docs/robustness.md).
+  const RegistrationResult& r = collinear_result();
+  INFO(eadreg::to_string(r.status) << ": " << r.message);
+  CHECK(r.status == Status::degenerate);
+}
+
+TEST_CASE("robustness: planar-only scene (flat field)", "[robustness]") {
+  // Only the ground plane; the sensor 1.73 m above it moves 3 m forward,
+  // 0.5 m left and turns 5 degrees between the scans. In-plane translation
+  // and yaw are unconstrained: the dense refinement's information test says so.
+  const std::vector<Plane> ground{{Eigen::Vector3d::UnitZ(), 0.0}};
+  const Points3f source = scan_planes(ground, pose(0, 0, 1.73, 0), 1);
+  const Points3f target = scan_planes(ground, pose(3, 0.5, 1.73, 5), 2);
+  const RegistrationResult r = eadreg::align(source, target, default_options());
+  INFO(eadreg::to_string(r.status) << ": " << r.message);
+  CHECK(r.source_points > 1000);
+  CHECK(r.status == Status::degenerate);
+  CHECK_THAT(r.message, Catch::Contains("unconstrained"));
+  CHECK(r.T_target_source.allFinite());
+}
+
+TEST_CASE("robustness: tunnel (degenerate along its axis)", "[robustness][!shouldfail][known-gap]") {
+  // A straight tunnel along x: floor, ceiling 6 m up, walls 4 m right and 6 m
+  // left of the sensor; the sensor drives 4 m along it. Nothing constrains x.
+  // Today: ok with an answer 4 m off along the axis (docs/robustness.md).
+  const std::vector<Plane> tunnel{{Eigen::Vector3d::UnitZ(), 0.0},
+                                  {Eigen::Vector3d::UnitZ(), 6.0},
+                                  {Eigen::Vector3d::UnitY(), -4.0},
+                                  {Eigen::Vector3d::UnitY(), 6.0}};
+  const Transform T_world_source = pose(0, 0, 1.73, 0), T_world_target = pose(4, 0, 1.73, 0);
+  const Transform truth = eadreg::inverse_rigid(T_world_target) * T_world_source;
+  const RegistrationResult r = eadreg::align(scan_planes(tunnel, T_world_source, 1), scan_planes(tunnel, T_world_target, 2),
+                                             default_options());
+  INFO(eadreg::to_string(r.status) << ": " << r.message << "; RTE " << rte(r.T_target_source, truth) << " m, RRE "
+                                   << rre(r.T_target_source, truth) << " deg");
+  CHECK(r.status == Status::degenerate);
+}
+
+TEST_CASE("robustness: NaN and Inf coordinates", "[robustness]") {
+  const Points3f good = random_cube(300, 20.0f, 3);
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  struct Case {
+    const char* what;
+    bool in_source;
+    Eigen::Index point;
+    int axis;
+    float value;
+  };
+  for (const Case& c : {Case{"NaN x in source", true, 17, 0, nan}, Case{"+Inf z in target", false, 0, 2, inf},
+                        Case{"-Inf y in target", false, 299, 1, -inf}}) {
+    INFO(c.what);
+    Points3f bad = good;
+    bad(c.axis, c.point) = c.value;
+    const std::string expected = std::string("register_pair (") + (c.in_source ? "source" : "target") + "): point " +
+                                 std::to_string(c.point) + " has a NaN or infinite coordinate";
+    if (c.in_source) {
+      CHECK_THROWS_MATCHES(eadreg::align(bad, good, default_options()), eadreg::invalid_argument,
+                           Catch::Matchers::Message(expected));
+    } else {
+      CHECK_THROWS_MATCHES(eadreg::align(good, bad, default_options()), eadreg::invalid_argument,
+                           Catch::Matchers::Message(expected));
+    }
+  }
+  // Double input: checked after conversion, same message.
+  Points3d bad_double = good.cast<double>();
+  bad_double(1, 4) = std::numeric_limits<double>::quiet_NaN();
+  CHECK_THROWS_WITH(eadreg::align(bad_double, good, default_options()), Catch::Contains("point 4 has a NaN"));
+  // A double too large for float becomes Inf: rejected, not wrapped.
+  bad_double = good.cast<double>();
+  bad_double(0, 9) = 1e300;
+  CHECK_THROWS_WITH(eadreg::align(good, bad_double, default_options()), Catch::Contains("point 9 has a NaN or infinite"));
+}
+
+TEST_CASE("robustness: NaN and Inf coordinates in a KITTI .bin file", "[robustness][io]") {
+  // The writer refuses non-finite points, so the file is built by hand:
+  // float32 x y z intensity per point, little-endian (as on this machine).
+  static_assert(sizeof(float) == 4, "KITTI .bin stores float32");
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  const std::vector<float> records{1, 2, 3, 0.5f, 4, 5, 6, 0.5f, 7, nan, 9, 0.5f, 10, 11, inf, 0.5f, 13, 14, 15, 0.5f};
+  std::vector<unsigned char> bytes(records.size() * sizeof(float));
+  std::memcpy(bytes.data(), records.data(), bytes.size());
+  TempDir dir;
+  const std::string path = dir.file("nan.bin");
+  write_bytes(path, bytes);
+  CHECK_THROWS_MATCHES(eadreg::io::read_kitti_bin(path), eadreg::format_error,
+                       Catch::Matchers::Predicate<std::exception>([&](const std::exception& e) {
+                         const std::string m = e.what();
+                         return m.rfind(path + ": point 2, field 'y'", 0) == 0 && m.find("found NaN") != std::string::npos;
+                       }, "names the file, point 2 and its field y"));
+  const eadreg::io::Scan dropped = eadreg::io::read_kitti_bin(path, eadreg::io::NonFinite::drop);
+  CHECK(dropped.xyz.cols() == 3);
+  CHECK(dropped.dropped_non_finite == 2);
+  CHECK(dropped.xyz.allFinite());
+  CHECK(dropped.xyz(2, 2) == 15.0f);
+}
+
+namespace {
+/// Karlsruhe in UTM zone 32 (where KITTI was recorded) and the round 1e6 m.
+const Eigen::Vector3d kUtmKarlsruhe(456000.0, 5429000.0, 115.0);
+const Eigen::Vector3d kUtmMillion(1.0e6, 1.0e6, 0.0);
+
+struct UtmRun {
+  RegistrationResult result;
+  Transform truth;           ///< in the offset frame
+  Eigen::Vector3d centre;    ///< where the errors are measured
+};
+
+/// The suburban pair with `offset` added to both clouds, in double or float.
+UtmRun utm_run(const Eigen::Vector3d& offset, bool as_float) {
+  const auto& pair = suburban_pair();
+  const Points3d source = pair.source.xyz.cast<double>().colwise() + offset;
+  const Points3d target = pair.target.xyz.cast<double>().colwise() + offset;
+  UtmRun run;
+  run.truth = translation(offset) * pair.T_target_source * translation(-offset);
+  run.centre = source.rowwise().mean();
+  if (as_float) {
+    const Points3f source_f = source.cast<float>(), target_f = target.cast<float>();
+    run.result = eadreg::align(source_f, target_f, default_options());
+  } else {
+    run.result = eadreg::align(source, target, default_options());
+  }
+  return run;
+}
+
+const UtmRun& utm_double() {
+  static const UtmRun run = utm_run(kUtmKarlsruhe, false);
+  return run;
+}
+const UtmRun& utm_float() {
+  static const UtmRun run = utm_run(kUtmMillion, true);
+  return run;
+}
+
+/// Errors of a far-from-origin transform measured at `centre` (at the
+/// origin, a 0.01 degree error would read as ~1 km of translation).
+void check_registered_at(const UtmRun& run, double max_rte_m, double max_rre_deg) {
+  const Transform to_local = translation(-run.centre), from_local = translation(run.centre);
+  const Transform estimate = to_local * run.result.T_target_source * from_local;
+  const Transform truth = to_local * run.truth * from_local;
+  INFO(eadreg::to_string(run.result.status) << ": " << run.result.message << "; RTE at the cloud " << rte(estimate, truth)
+                                            << " m, RRE " << rre(estimate, truth) << " deg");
+  CHECK(run.result.status == Status::ok);
+  CHECK(rte(estimate, truth) < max_rte_m);
+  CHECK(rre(estimate, truth) < max_rre_deg);
+}
+}  // namespace
+
+TEST_CASE("robustness: huge coordinates (UTM offsets)", "[robustness]") {
+  // What holds today: a UTM-offset pair is never reported ok with a wrong answer.
+  for (const UtmRun* run : {&utm_double(), &utm_float()}) {
+    const Transform to_local = translation(-run->centre), from_local = translation(run->centre);
+    const double error_m = rte(to_local * run->result.T_target_source * from_local, to_local * run->truth * from_local);
+    INFO(eadreg::to_string(run->result.status) << ": " << run->result.message << "; RTE at the cloud " << error_m);
+    CHECK(run->result.T_target_source.allFinite());
+    if (run->result.ok()) CHECK(error_m < 0.1);
+  }
+}
+
+TEST_CASE("robustness: huge coordinates (UTM offsets) register correctly", "[robustness][!shouldfail][known-gap]") {
+  // Today: degenerate with a wrong transform. register_pair converts to
+  // float before anything else, and the point-to-plane Jacobian p x n is
+  // taken about the frame origin, 5e6 m away (docs/robustness.md).
+  SECTION("double clouds at Karlsruhe's UTM coordinates") { check_registered_at(utm_double(), 0.1, 0.1); }
+  SECTION("float clouds 1e6 m from the origin") { check_registered_at(utm_float(), 0.1, 0.1); }
+}
+
+TEST_CASE("robustness: huge coordinates (UTM offsets) recentred by the caller", "[robustness]") {
+  // The workaround until the pipeline recentres itself: subtract one common
+  // offset in double, register, conjugate the answer back.
+  const auto& pair = suburban_pair();
+  const Points3d source = pair.source.xyz.cast<double>().colwise() + kUtmKarlsruhe;
+  const Points3d target = pair.target.xyz.cast<double>().colwise() + kUtmKarlsruhe;
+  const Eigen::Vector3d common = target.rowwise().mean();
+  const Points3d source_local = source.colwise() - common, target_local = target.colwise() - common;
+  UtmRun run;
+  run.result = eadreg::align(source_local, target_local, default_options());
+  run.result.T_target_source = translation(common) * run.result.T_target_source * translation(-common);
+  run.truth = translation(kUtmKarlsruhe) * pair.T_target_source * translation(-kUtmKarlsruhe);
+  run.centre = source.rowwise().mean();
+  check_registered_at(run, 0.1, 0.1);
+}
+
+TEST_CASE("robustness: mismatched densities (VLP-16 against HDL-64E)", "[robustness]") {
+  // One scene, two sensors: a VLP-16 source at frame 0, an HDL-64E target at
+  // frame 5 (about 4.5 times as many points).
+  eadreg::sim::SimConfig vlp16;
+  vlp16.seed = 3;
+  vlp16.sensor = eadreg::sim::SensorKind::vlp16;
+  eadreg::sim::SimConfig hdl64e = vlp16;
+  hdl64e.sensor = eadreg::sim::SensorKind::hdl64e;
+  eadreg::sim::Simulator sparse(vlp16), dense(hdl64e);
+  const eadreg::sim::SimulatedScan source = sparse.scan(0), target = dense.scan(5);
+  const Transform truth = eadreg::inverse_rigid(dense.T_world_sensor(5)) * sparse.T_world_sensor(0);
+  REQUIRE(target.xyz.cols() > 3 * source.xyz.cols());
+  const RegistrationResult r = eadreg::align(source.xyz, target.xyz, default_options());
+  INFO(eadreg::to_string(r.status) << ": " << r.message);
+  CHECK(r.status == Status::ok);
+  CHECK(rte(r.T_target_source, truth) < 0.1);
+  CHECK(rre(r.T_target_source, truth) < 0.5);
+}
+
+TEST_CASE("robustness: pair with no overlap", "[robustness]") {
+  const auto& pair = suburban_pair();
+  SECTION("the same road, 400 frames (some 350 m) apart") {
+    eadreg::sim::SimConfig config;
+    config.seed = 3;
+    eadreg::sim::Simulator sim(config);
+    const eadreg::sim::SimulatedScan far = sim.scan(400);
+    REQUIRE((sim.T_world_sensor(400).topRightCorner<3, 1>() - sim.T_world_sensor(0).topRightCorner<3, 1>()).norm() > 250.0);
+    const RegistrationResult r = eadreg::align(pair.source.xyz, far.xyz, default_options());
+    INFO(eadreg::to_string(r.status) << ": " << r.message);
+    CHECK(r.status != Status::ok);
+    CHECK(r.T_target_source.allFinite());
+  }
+  SECTION("another scene (another seed)") {
+    eadreg::sim::SimConfig config;
+    config.seed = 11;
+    eadreg::sim::Simulator sim(config);
+    const RegistrationResult r = eadreg::align(pair.source.xyz, sim.scan(5).xyz, default_options());
+    INFO(eadreg::to_string(r.status) << ": " << r.message);
+    CHECK(r.status != Status::ok);
+    CHECK(r.T_target_source.allFinite());
+  }
+}
+
+namespace {
+const RegistrationResult& self_result() {
+  static const RegistrationResult r = eadreg::align(suburban_pair().source.xyz, suburban_pair().source.xyz, default_options());
+  return r;
+}
+}  // namespace
+
+TEST_CASE("robustness: source equal to target", "[robustness]") {
+  const RegistrationResult& r = self_result();
+  INFO(eadreg::to_string(r.status) << ": " << r.message << "; max |T - I| "
+                                   << (r.T_target_source - Transform::Identity()).cwiseAbs().maxCoeff());
+  CHECK(r.status == Status::ok);
+  CHECK(r.T_target_source.isApprox(Transform::Identity(), 1e-3));
+  CHECK(rte(r.T_target_source, Transform::Identity()) < 1e-3);
+  CHECK(rre(r.T_target_source, Transform::Identity()) < 1e-2);
+}
+
+TEST_CASE("robustness: source equal to target gives the identity to 1e-6", "[robustness][!shouldfail][known-gap]") {
+  // Today: ~3e-4. The two clouds get different random subsets (seeds 2s and
+  // 2s+1), so the dense refinement's fixpoint is not exactly the identity
+  // (docs/robustness.md).
+  const RegistrationResult& r = self_result();
+  INFO("max |T - I| " << (r.T_target_source - Transform::Identity()).cwiseAbs().maxCoeff());
+  CHECK((r.T_target_source - Transform::Identity()).cwiseAbs().maxCoeff() < 1e-6);
+}
+
+TEST_CASE("robustness: weights file truncated, corrupted, of the wrong version or the wrong shapes", "[robustness][weights]") {
+  TempDir dir;
+  const std::vector<unsigned char> good = eadreg_test::fixture_weights().serialize();
+  const std::string good_path = dir.file("good.eadw");
+  write_bytes(good_path, good);
+  REQUIRE(eadreg::Model::load(good_path)->hyper().descriptor_dim == 33);
+  const auto load_fails_with = [&](const std::vector<unsigned char>& bytes, const std::string& expected) {
+    const std::string path = dir.file("bad.eadw");
+    write_bytes(path, bytes);
+    INFO(expected);
+    CHECK_THROWS_MATCHES(eadreg::Model::load(path), eadreg::format_error,
+                         Catch::Matchers::Predicate<std::exception>([&](const std::exception& e) {
+                           const std::string m = e.what();
+                           return m.rfind(path + ": ", 0) == 0 && m.find(expected) != std::string::npos;
+                         }, "starts with the path and names the problem"));
+  };
+
+  SECTION("truncated") {
+    load_fails_with({}, "file size: expected at least");
+    load_fails_with(std::vector<unsigned char>(good.begin(), good.begin() + 20), "file too short");
+    load_fails_with(std::vector<unsigned char>(good.begin(), good.begin() + static_cast<std::ptrdiff_t>(good.size() / 2)),
+                    "(file truncated)");
+    load_fails_with(std::vector<unsigned char>(good.begin(), good.end() - 1), "(file truncated)");
+  }
+  SECTION("corrupted") {
+    std::vector<unsigned char> bad = good;
+    bad[bad.size() - 64] ^= 0x10;  // a tensor value
+    load_fails_with(bad, "checksum mismatch: the file is damaged");
+    bad = good;
+    bad[0] = 'X';
+    load_fails_with(bad, "not an eadreg weights file");
+  }
+  SECTION("wrong version") {
+    std::vector<unsigned char> bad = good;
+    bad[8] = 2;  // format version, u32 little-endian at offset 8
+    load_fails_with(bad, "format version: expected 1");
+  }
+  SECTION("wrong shapes") {
+    const eadreg::WeightsFile fixture = eadreg_test::fixture_weights();
+    // The coarse trunk's input width no longer matches the feature layout.
+    const auto trunk = fixture.tensor("coarse.trunk.0.weight");
+    const eadreg::WeightsFile narrow = with_tensor_shape(fixture, "coarse.trunk.0.weight", {trunk.shape[0], trunk.shape[1] - 1});
+    CHECK_THROWS_MATCHES(eadreg::Model::from_weights(narrow), eadreg::format_error,
+                         Catch::Matchers::Predicate<std::exception>([](const std::exception& e) {
+                           return std::string(e.what()).find("coarse.trunk.0.weight") != std::string::npos;
+                         }, "names coarse.trunk.0.weight"));
+    // A logit layer fed by more channels than the trunk gives.
+    const eadreg::WeightsFile wide = with_tensor_shape(fixture, "fine.logit.weight", {1, 2});
+    CHECK_THROWS_WITH(eadreg::Model::from_weights(wide), Catch::Contains("fine.logit.weight' shape: expected [1, 1]"));
+    // Hyper-parameters that disagree with the tensors.
+    eadreg::WeightsFile mismatch = fixture;
+    mismatch.set_int("descriptor_dim", 32);
+    CHECK_THROWS_WITH(eadreg::Model::from_weights(mismatch), Catch::Contains("for descriptor_dim 32"));
+    // The same through a file on disk.
+    const std::string path = dir.file("narrow.eadw");
+    narrow.save(path);
+    CHECK_THROWS_AS(eadreg::Model::load(path), eadreg::format_error);
+  }
+  SECTION("missing file") {
+    CHECK_THROWS_AS(eadreg::Model::load(dir.file("absent.eadw")), eadreg::io_error);
+  }
+}
+
+// ---- concurrency and determinism ---------------------------------------------
+
+namespace {
+/// Four different pairs of one urban sequence (frames 0-4, 4-8, 8-12, 12-16).
+const std::vector<eadreg::sim::ScanPair>& concurrency_pairs() {
+  static const std::vector<eadreg::sim::ScanPair> pairs = [] {
+    eadreg::sim::SimConfig config;
+    config.seed = 2;
+    config.style = eadreg::sim::SceneStyle::urban_canyon;
+    eadreg::sim::Simulator sim(config);
+    std::vector<eadreg::sim::SimulatedScan> scans;
+    for (int frame = 0; frame <= 16; frame += 4) scans.push_back(sim.scan(frame));
+    std::vector<eadreg::sim::ScanPair> out;
+    for (std::size_t i = 0; i + 1 < scans.size(); ++i) {
+      eadreg::sim::ScanPair p;
+      p.source = scans[i];
+      p.target = scans[i + 1];
+      p.source_frame = static_cast<int>(4 * i);
+      p.target_frame = static_cast<int>(4 * i + 4);
+      p.T_target_source = sim.T_target_source(p.source_frame, p.target_frame);
+      out.push_back(std::move(p));
+    }
+    return out;
+  }();
+  return pairs;
+}
+
+/// The default pipeline on 4096 dense points, so that the ThreadSanitizer run stays short.
+eadreg::Pipeline<> light_pipeline(std::uint64_t seed = 0, int threads = 1) {
+  eadreg::PipelineOptions options = eadreg::presets::kitti();
+  options.seed = seed;
+  options.threads = threads;
+  eadreg::Pipeline<> pipeline(fixture_model(), options);
+  pipeline.sampler.point_count = 4096;
+  return pipeline;
+}
+
+/// Runs job(i) for i in [0, n) on n threads; rethrows the first exception.
+template <class Job>
+void run_on_threads(std::size_t n, const Job& job) {
+  std::vector<std::exception_ptr> errors(n);
+  std::vector<std::thread> threads;
+  for (std::size_t i = 0; i < n; ++i) {
+    threads.emplace_back([&, i] {
+      try {
+        job(i);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  for (const std::exception_ptr& e : errors) {
+    if (e) std::rethrow_exception(e);
+  }
+}
+}  // namespace
+
+TEST_CASE("concurrency: threads registering different pairs with one shared model match serial runs", "[concurrency]") {
+  const auto& pairs = concurrency_pairs();
+  const eadreg::Pipeline<> shared = light_pipeline();
+  std::vector<RegistrationResult> serial;
+  for (const auto& p : pairs) serial.push_back(shared.register_pair(p.source.xyz, p.target.xyz));
+  // The fixture converges on these pairs, so equal results are meaningful.
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    INFO("pair " << i << ": " << eadreg::to_string(serial[i].status) << " " << serial[i].message);
+    CHECK(serial[i].ok());
+    CHECK(rte(serial[i].T_target_source, pairs[i].T_target_source) < 0.2);
+  }
+
+  SECTION("one shared const pipeline") {
+    std::vector<RegistrationResult> threaded(pairs.size());
+    run_on_threads(pairs.size(), [&](std::size_t i) { threaded[i] = shared.register_pair(pairs[i].source.xyz, pairs[i].target.xyz); });
+    for (std::size_t i = 0; i < pairs.size(); ++i) {
+      INFO("pair " << i);
+      require_bit_identical(threaded[i], serial[i]);
+    }
+  }
+  SECTION("a pipeline per thread, one shared model") {
+    std::vector<RegistrationResult> threaded(pairs.size());
+    std::vector<const eadreg::Model*> models(pairs.size());
+    run_on_threads(pairs.size(), [&](std::size_t i) {  // no Catch2 assertions off the main thread
+      const eadreg::Pipeline<> own = light_pipeline();
+      models[i] = &own.model();
+      threaded[i] = own.register_pair(pairs[i].source.xyz, pairs[i].target.xyz);
+    });
+    for (std::size_t i = 0; i < pairs.size(); ++i) {
+      INFO("pair " << i);
+      REQUIRE(models[i] == &shared.model());
+      require_bit_identical(threaded[i], serial[i]);
+    }
+  }
+}
+
+TEST_CASE("determinism: the same input, seed and thread count give a bit-identical result", "[concurrency]") {
+  const auto& pair = concurrency_pairs().front();
+  SECTION("seed 5, one thread, twice") {
+    const eadreg::Pipeline<> pipeline = light_pipeline(5, 1);
+    const RegistrationResult a = pipeline.register_pair(pair.source.xyz, pair.target.xyz);
+    const RegistrationResult b = pipeline.register_pair(pair.source.xyz, pair.target.xyz);
+    CHECK(a.ok());
+    require_bit_identical(a, b);
+  }
+  SECTION("seed 5, two threads, from two model instances loaded from the same bytes") {
+    const std::vector<unsigned char> bytes = eadreg_test::fixture_weights().serialize();
+    const auto load = [&] { return eadreg::Model::from_weights(eadreg::WeightsFile::parse(bytes.data(), bytes.size(), "fixture")); };
+    eadreg::PipelineOptions options = eadreg::presets::kitti();
+    options.seed = 5;
+    options.threads = 2;
+    eadreg::Pipeline<> first(load(), options), second(load(), options);
+    first.sampler.point_count = second.sampler.point_count = 4096;
+    const RegistrationResult a = first.register_pair(pair.source.xyz, pair.target.xyz);
+    const RegistrationResult b = second.register_pair(pair.source.xyz, pair.target.xyz);
+    CHECK(a.ok());
+    require_bit_identical(a, b);
+  }
+  SECTION("the seed is an input: another seed draws other subsets") {
+    const RegistrationResult a = light_pipeline(5).register_pair(pair.source.xyz, pair.target.xyz);
+    const RegistrationResult b = light_pipeline(6).register_pair(pair.source.xyz, pair.target.xyz);
+    CHECK(a.ok());
+    CHECK(b.ok());
+    CHECK(a.T_target_source != b.T_target_source);
+    CHECK(rte(a.T_target_source, b.T_target_source) < 0.2);
+  }
+}
