@@ -40,7 +40,10 @@ fi
 
 step_asan() {
   local build="$root/build/asan"
-  local flags="-O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined"
+  # -g1: line tables for the reports' stack traces, without the cost of full
+  # debug info. g++ 12 warns falsely (maybe-uninitialized, inside libstdc++'s
+  # <regex> that Catch2 uses) under -fsanitize=address.
+  local flags="-O1 -g1 -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined -Wno-maybe-uninitialized"
   # Build type "Sanitize" has no flags of its own: only the ones above.
   cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Sanitize -DCMAKE_CXX_COMPILER="$cxx" \
     -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" \
@@ -54,11 +57,19 @@ step_asan() {
 step_tsan() {
   local build="$root/build/tsan"
   mkdir -p "$build"
-  local flags=(-std=c++17 -O1 -g -fno-omit-frame-pointer -fsanitize=thread -Wall -Wextra -Wpedantic
+  local flags=(-std=c++17 -O1 -g1 -fno-omit-frame-pointer -fsanitize=thread -Wall -Wextra -Wpedantic
                -I"$root/include" $eigen_inc)
-  # Catch2's main is big and never changes: compile it once.
-  [ -f "$build/test_main.o" ] || "$cxx" "${flags[@]}" -c tests/test_main.cpp -o "$build/test_main.o"
+  # Catch2's main never changes: compile it once, beside the test file.
+  local main_pid=""
+  if [ ! -f "$build/test_main.o" ]; then
+    "$cxx" "${flags[@]}" -c tests/test_main.cpp -o "$build/test_main.o.tmp" &
+    main_pid=$!
+  fi
   "$cxx" "${flags[@]}" -c tests/test_robustness.cpp -o "$build/test_robustness.o"
+  if [ -n "$main_pid" ]; then
+    wait "$main_pid"
+    mv "$build/test_main.o.tmp" "$build/test_main.o"
+  fi
   "$cxx" -fsanitize=thread "$build/test_main.o" "$build/test_robustness.o" -o "$build/eadreg_tsan_tests" -lpthread
   "${no_aslr[@]}" "$build/eadreg_tsan_tests" "[concurrency]"
 }
