@@ -17,26 +17,15 @@
 
 #include "eadreg/io/kitti_dataset.hpp"
 
+#include "temp_dir.hpp"
+
 namespace {
 
 namespace fs = std::filesystem;
 using eadreg::Transform;
 using eadreg::io::FramePair;
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    std::random_device rd;
-    const auto stamp = std::chrono::steady_clock::now().time_since_epoch().count();
-    path = fs::temp_directory_path() /
-           ("eadreg_test_io_kitti_" + std::to_string(stamp) + "_" + std::to_string(rd()));
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-};
+using TempDir = eadreg_test::TempDir;
 
 template <typename E, typename F>
 std::string message_of(F&& f) {

@@ -30,6 +30,7 @@
 #include <eadreg/sim/simulator.hpp>
 
 #include "fixture_model.hpp"
+#include "temp_dir.hpp"
 
 namespace {
 
@@ -144,21 +145,7 @@ void require_bit_identical(const RegistrationResult& a, const RegistrationResult
   REQUIRE(a.target_kept == b.target_kept);
 }
 
-/// A unique scratch directory, removed at scope exit.
-struct TempDir {
-  std::filesystem::path path;
-  TempDir() {
-    static int counter = 0;
-    path = std::filesystem::temp_directory_path() /
-           ("eadreg_robustness_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    std::filesystem::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ignored;
-    std::filesystem::remove_all(path, ignored);
-  }
-  std::string file(const std::string& name) const { return (path / name).string(); }
-};
+using TempDir = eadreg_test::TempDir;
 
 void write_bytes(const std::string& path, const std::vector<unsigned char>& bytes) {
   std::ofstream out(path, std::ios::binary);
