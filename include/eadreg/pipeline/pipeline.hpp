@@ -74,6 +74,10 @@ template <class T, class = void>
 struct has_gmm_fitter : std::false_type {};
 template <class T>
 struct has_gmm_fitter<T, std::void_t<decltype(std::declval<T&>().fitter.options.components)>> : std::true_type {};
+/// Milliseconds since `start` on the monotonic clock.
+inline double elapsed_ms(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
 template <class T, class = void>
 struct has_compute_levels : std::false_type {};
 template <class T>
@@ -89,9 +93,6 @@ template <class Sampler, class Detector, class Descriptor>
 CloudFeatures describe_cloud(const Points3f& raw, std::uint64_t seed, const Sampler& sampler, const Detector& detector,
                              const Descriptor& descriptor, const PipelineOptions& options) {
   using clock = std::chrono::steady_clock;
-  const auto ms = [](clock::time_point a, clock::time_point b) {
-    return std::chrono::duration<double, std::milli>(b - a).count();
-  };
   CloudFeatures f;
   auto t0 = clock::now();
   PreprocessResult pre = sampler(raw, seed);
@@ -99,9 +100,10 @@ CloudFeatures describe_cloud(const Points3f& raw, std::uint64_t seed, const Samp
   f.voxels = pre.voxels;
   f.dense_tree = std::make_unique<KdTree3f>(f.dense);
   auto t1 = clock::now();
-  f.preprocess_ms = ms(t0, t1);
+  f.preprocess_ms = detail::elapsed_ms(t0);
   if (f.voxels < static_cast<Eigen::Index>(options.min_points)) return f;
   std::vector<SuperpointLevel> levels = detector(f.dense);
+  f.detector_ms = detail::elapsed_ms(t1);
   auto t2 = clock::now();
   std::vector<float> radii(levels.size());
   for (std::size_t l = 0; l < levels.size(); ++l) {
@@ -124,8 +126,7 @@ CloudFeatures describe_cloud(const Points3f& raw, std::uint64_t seed, const Samp
     f.levels[l].descriptors = std::move(sets[l].descriptors);
     f.levels[l].uncertainties = std::move(sets[l].uncertainty);
   }
-  f.detector_ms = ms(t1, t2);
-  f.descriptor_ms = ms(t2, clock::now());
+  f.descriptor_ms = detail::elapsed_ms(t2);
   return f;
 }
 
@@ -219,7 +220,7 @@ class Pipeline {
     r.target_kept = count(target_mask);
     r.source_filtered = static_cast<int>(source_mask.size()) - r.source_kept;
     r.target_filtered = static_cast<int>(target_mask.size()) - r.target_kept;
-    r.stage_times.push_back({"gmm_filter", ms(t, clock::now())});
+    r.stage_times.push_back({"gmm_filter", detail::elapsed_ms(t)});
 
     t = clock::now();
     const int coarse_k = options.coarse_k > 0 ? options.coarse_k : model_->hyper().coarse_k;
@@ -232,28 +233,28 @@ class Pipeline {
     const CoarsePrediction coarse = predictor.predict(sc.ref(), tc.ref(), source_mask, target_mask,
                                                       static_cast<std::size_t>(coarse_k), model_->coarse());
     r.coarse_confidence = coarse.net.confidence.mean();
-    Eigen::VectorXd coarse_weights = coarse.net.confidence.cast<double>();
     if (options.use_consistency) {
       const ConsistencyResult gate = consistency.filter(candidate_correspondences(coarse, tc));
       if (!gate.valid || gate.inliers < options.min_consistent) {
         r.status = Status::low_confidence;
         r.message = "only " + std::to_string(gate.inliers) + " coarse correspondences agree with each other";
-        r.stage_times.push_back({"coarse", ms(t, clock::now())});
+        r.stage_times.push_back({"coarse", detail::elapsed_ms(t)});
         return finish(r, start);
       }
       r.T_coarse = gate.T_target_source;
     } else {
-      const WeightedKabschResult solved = weighted_kabsch(coarse.source_points, coarse.fused_points, coarse_weights);
+      const WeightedKabschResult solved = weighted_kabsch(coarse.source_points, coarse.fused_points,
+                                                          coarse.net.confidence.cast<double>());
       if (!solved.ok()) {
         r.status = Status::degenerate;
         r.message = std::string("coarse solver: ") + to_string(solved.status);
-        r.stage_times.push_back({"coarse", ms(t, clock::now())});
+        r.stage_times.push_back({"coarse", detail::elapsed_ms(t)});
         return finish(r, start);
       }
       r.T_coarse = solved.T_target_source;
     }
     r.T_target_source = r.T_coarse;
-    r.stage_times.push_back({"coarse", ms(t, clock::now())});
+    r.stage_times.push_back({"coarse", detail::elapsed_ms(t)});
 
     // Fine stage: Algorithm 1 on each fine level, coarse to fine.
     t = clock::now();
@@ -277,12 +278,12 @@ class Pipeline {
         if (level.degenerate) {
           r.status = Status::degenerate;
           r.message = level.message;
-          r.stage_times.push_back({"fine", ms(t, clock::now())});
+          r.stage_times.push_back({"fine", detail::elapsed_ms(t)});
           return finish(r, start);
         }
       }
     }
-    r.stage_times.push_back({"fine", ms(t, clock::now())});
+    r.stage_times.push_back({"fine", detail::elapsed_ms(t)});
 
     // Dense refinement on the preprocessed clouds (default preset only).
     t = clock::now();
@@ -291,7 +292,7 @@ class Pipeline {
       const PointToPlaneIcpResult icp = dense_refiner.refine(src.dense, *tgt.dense_tree, target_normals, r.T_target_source);
       r.T_target_source = icp.T_target_source;
       r.inlier_ratio = icp.inlier_ratio;
-      r.stage_times.push_back({"dense_refine", ms(t, clock::now())});
+      r.stage_times.push_back({"dense_refine", detail::elapsed_ms(t)});
       if (icp.degenerate) {
         r.status = Status::degenerate;
         r.message = "the dense refinement is unconstrained in some direction (smallest information eigenvalue " +
@@ -309,14 +310,11 @@ class Pipeline {
   }
 
  private:
-  static double ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
-    return std::chrono::duration<double, std::milli>(b - a).count();
-  }
   static int count(const std::vector<bool>& mask) {
     return static_cast<int>(std::count(mask.begin(), mask.end(), true));
   }
   static RegistrationResult& finish(RegistrationResult& r, std::chrono::steady_clock::time_point start) {
-    r.total_ms = ms(start, std::chrono::steady_clock::now());
+    r.total_ms = detail::elapsed_ms(start);
     return r;
   }
 
