@@ -316,57 +316,6 @@ void BM_FeatureKnnBruteForce(benchmark::State& state) {
   }
 }
 
-// The same brute force with each query's distances contiguous (N x M, one
-// column per query) and a running top-k scan instead of a partial sort over
-// a strided row: what feature_knn could do (see bench/README.md). Ties go to
-// the lower index, as in feature_knn.
-eadreg::KnnResult feature_knn_columns(const eadreg::Descriptors& queries, const eadreg::Descriptors& references,
-                                      std::size_t k) {
-  Eigen::MatrixXf d2 = -2.0f * (references.transpose() * queries);
-  d2.colwise() += references.colwise().squaredNorm().transpose();
-  d2.rowwise() += queries.colwise().squaredNorm();
-  const auto kk = static_cast<Eigen::Index>(k);
-  eadreg::KnnResult result;
-  result.indices.resize(kk, queries.cols());
-  result.squared_distances.resize(kk, queries.cols());
-  for (Eigen::Index j = 0; j < queries.cols(); ++j) {
-    const float* column = d2.col(j).data();
-    std::uint32_t* best_index = result.indices.col(j).data();
-    float* best = result.squared_distances.col(j).data();
-    Eigen::Index filled = 0;
-    for (Eigen::Index i = 0; i < d2.rows(); ++i) {
-      const float d = std::max(column[i], 0.0f);
-      if (filled == kk && !(d < best[kk - 1])) continue;
-      Eigen::Index slot = filled < kk ? filled++ : kk - 1;
-      while (slot > 0 && best[slot - 1] > d) {  // strict: equal distances keep the lower index first
-        best[slot] = best[slot - 1];
-        best_index[slot] = best_index[slot - 1];
-        --slot;
-      }
-      best[slot] = d;
-      best_index[slot] = static_cast<std::uint32_t>(i);
-    }
-  }
-  return result;
-}
-
-void BM_FeatureKnnBruteForceColumns(benchmark::State& state) {
-  const eadreg::Descriptors& source = descriptors(state.range(0), state.range(1), 0);
-  const eadreg::Descriptors& target = descriptors(state.range(0), state.range(1), 1);
-  const float scale = 1e-3f * target.colwise().squaredNorm().maxCoeff();
-  if ((feature_knn_columns(source, target, kDescriptorK).squared_distances -
-       eadreg::feature_knn(source, target, kDescriptorK).squared_distances)
-          .cwiseAbs()
-          .maxCoeff() > scale) {
-    state.SkipWithError("column-wise brute force disagrees with feature_knn");
-    return;
-  }
-  for (auto _ : state) {
-    auto result = feature_knn_columns(source, target, kDescriptorK);
-    benchmark::DoNotOptimize(result.indices.data());
-  }
-}
-
 // Build + query: descriptors change with every scan, so a tree is built per pair.
 void BM_FeatureKnnKdTree(benchmark::State& state) {
   const eadreg::Descriptors& source = descriptors(state.range(0), state.range(1), 0);
@@ -410,7 +359,6 @@ void descriptor_sizes(benchmark::internal::Benchmark* b) {
   b->Unit(benchmark::kMicrosecond);
 }
 BENCHMARK(BM_FeatureKnnBruteForce)->Apply(descriptor_sizes);
-BENCHMARK(BM_FeatureKnnBruteForceColumns)->Apply(descriptor_sizes);
 BENCHMARK(BM_FeatureKnnKdTree)->Apply(descriptor_sizes);
 BENCHMARK(BM_FeatureKnnKdTreeQueryOnly)->Apply(descriptor_sizes);
 
