@@ -45,7 +45,7 @@ TEST_CASE("struct with x y z members in the user's namespace", "[traits]") {
   std::vector<user_space::LidarPoint> cloud{{1, 2, 3, 9}, {4, 5, 6, 9}};
   CHECK(eadreg::cloud_size(cloud) == 2);
   CHECK(eadreg::to_points3f(cloud).isApprox(expected_cloud()));
-  CHECK(eadreg::point_xyz(cloud[1]).isApprox(Eigen::Vector3f(4, 5, 6)));
+  CHECK(eadreg::point_xyz(cloud[1]).isApprox(Eigen::Vector3d(4, 5, 6)));
 }
 
 TEST_CASE("user specialisation of point and cloud traits", "[traits]") {
@@ -96,4 +96,17 @@ TEST_CASE("traits detection", "[traits]") {
   STATIC_REQUIRE(!eadreg::point_traits<Eigen::Vector2f>::is_specialized);
   STATIC_REQUIRE(!eadreg::cloud_traits<std::vector<int>>::is_specialized);
   STATIC_REQUIRE(eadreg::cloud_traits<Eigen::Matrix3Xf>::is_specialized);
+}
+
+TEST_CASE("to_points3d keeps double coordinates exact (UTM-sized)", "[traits]") {
+  const std::vector<Eigen::Vector3d> cloud{{456000.123456789, 5429000.987654321, 115.5}};
+  const eadreg::Points3d exact = eadreg::to_points3d(cloud);
+  CHECK(exact(0, 0) == 456000.123456789);
+  CHECK(exact(1, 0) == 5429000.987654321);
+  Eigen::Matrix3Xd matrix(3, 1);
+  matrix << 456000.123456789, 5429000.987654321, 115.5;
+  CHECK(eadreg::to_points3d(matrix) == matrix);
+  // A user specialisation that returns float still converts.
+  const user_space::PackedCloud packed{{{{1, 2, 3}}}};
+  CHECK(eadreg::to_points3d(packed) == eadreg::Points3d(Eigen::Vector3d(1, 2, 3)));
 }

@@ -2,10 +2,6 @@
 // after it, against the public API (eadreg::align, Pipeline::register_pair,
 // Model::load, the KITTI reader). Then concurrency and determinism
 // ([concurrency], also run under ThreadSanitizer by scripts/sanitize.sh).
-//
-// Rows where the library does not yet do what the table requires are tagged
-// [!shouldfail][known-gap]: they run and must fail today; when the library is
-// fixed they start failing CI, so drop the tag and update docs/robustness.md.
 #include <catch2/catch.hpp>
 
 #include <cmath>
@@ -227,9 +223,7 @@ TEST_CASE("robustness: all points identical", "[robustness]") {
 }
 
 namespace {
-/// 40 m of a straight line (133 voxels, above min_points); 4096 dense
-/// points instead of 16384 because FPFH on a line padded by repetition is
-/// slow (docs/robustness.md).
+/// 40 m of a straight line (133 voxels, above min_points).
 const RegistrationResult& collinear_result() {
   static const RegistrationResult r = [] {
     Points3f line(3, 4000);
@@ -239,8 +233,7 @@ const RegistrationResult& collinear_result() {
     }
     const Transform T_target_source = translation({1.0, 0.5, 0.1});
     const Points3f moved = eadreg::transform_points(T_target_source, line);
-    eadreg::Pipeline<> pipeline(fixture_model(), eadreg::presets::kitti());
-    pipeline.sampler.point_count = 4096;
+    const eadreg::Pipeline<> pipeline(fixture_model(), eadreg::presets::kitti());
     return pipeline.register_pair(line, moved);
   }();
   return r;
@@ -255,12 +248,12 @@ TEST_CASE("robustness: collinear points", "[robustness]") {
   CHECK(r.T_target_source.allFinite());
 }
 
-TEST_CASE("robustness: collinear points are reported as degenerate", "[robustness][!shouldfail][known-gap]") {
-  // Today: low_confidence from the coarse consistency gate; nothing tests
-  // the shape of the cloud itself (docs/robustness.md).
+TEST_CASE("robustness: collinear points are reported as degenerate", "[robustness]") {
+  // The shape test on each preprocessed cloud says so before any matching.
   const RegistrationResult& r = collinear_result();
   INFO(eadreg::to_string(r.status) << ": " << r.message);
   CHECK(r.status == Status::degenerate);
+  CHECK_THAT(r.message, Catch::StartsWith("the source is collinear"));
 }
 
 TEST_CASE("robustness: planar-only scene (flat field)", "[robustness]") {
@@ -278,10 +271,10 @@ TEST_CASE("robustness: planar-only scene (flat field)", "[robustness]") {
   CHECK(r.T_target_source.allFinite());
 }
 
-TEST_CASE("robustness: tunnel (degenerate along its axis)", "[robustness][!shouldfail][known-gap]") {
+TEST_CASE("robustness: tunnel (degenerate along its axis)", "[robustness]") {
   // A straight tunnel along x: floor, ceiling 6 m up, walls 4 m right and 6 m
-  // left of the sensor; the sensor drives 4 m along it. Nothing constrains x.
-  // Today: ok with an answer 4 m off along the axis (docs/robustness.md).
+  // left of the sensor; the sensor drives 4 m along it. Nothing constrains x:
+  // the normal-spread test names that direction.
   const std::vector<Plane> tunnel{{Eigen::Vector3d::UnitZ(), 0.0},
                                   {Eigen::Vector3d::UnitZ(), 6.0},
                                   {Eigen::Vector3d::UnitY(), -4.0},
@@ -293,6 +286,8 @@ TEST_CASE("robustness: tunnel (degenerate along its axis)", "[robustness][!shoul
   INFO(eadreg::to_string(r.status) << ": " << r.message << "; RTE " << rte(r.T_target_source, truth) << " m, RRE "
                                    << rre(r.T_target_source, truth) << " deg");
   CHECK(r.status == Status::degenerate);
+  CHECK_THAT(r.message, Catch::StartsWith("the source has surface normals that leave translation along (1.00, ") ||
+                            Catch::StartsWith("the source has surface normals that leave translation along (-1.00, "));
 }
 
 TEST_CASE("robustness: NaN and Inf coordinates", "[robustness]") {
@@ -401,42 +396,19 @@ void check_registered_at(const UtmRun& run, double max_rte_m, double max_rre_deg
   CHECK(run.result.status == Status::ok);
   CHECK(rte(estimate, truth) < max_rte_m);
   CHECK(rre(estimate, truth) < max_rre_deg);
+  // The intermediate answers are shifted back too (the fine stage is within
+  // the dense refinement's ~1 m basin).
+  REQUIRE_FALSE(run.result.T_fine_steps.empty());
+  CHECK(rte(to_local * run.result.T_fine_steps.back() * from_local, truth) < 1.0);
+  CHECK(rte(to_local * run.result.T_coarse * from_local, truth) < 2.0);
 }
 }  // namespace
 
 TEST_CASE("robustness: huge coordinates (UTM offsets)", "[robustness]") {
-  // What holds today: a UTM-offset pair is never reported ok with a wrong answer.
-  for (const UtmRun* run : {&utm_double(), &utm_float()}) {
-    const Transform to_local = translation(-run->centre), from_local = translation(run->centre);
-    const double error_m = rte(to_local * run->result.T_target_source * from_local, to_local * run->truth * from_local);
-    INFO(eadreg::to_string(run->result.status) << ": " << run->result.message << "; RTE at the cloud " << error_m);
-    CHECK(run->result.T_target_source.allFinite());
-    if (run->result.ok()) CHECK(error_m < 0.1);
-  }
-}
-
-TEST_CASE("robustness: huge coordinates (UTM offsets) register correctly", "[robustness][!shouldfail][known-gap]") {
-  // Today: degenerate with a wrong transform. register_pair converts to
-  // float before anything else, and the point-to-plane Jacobian p x n is
-  // taken about the frame origin, 5e6 m away (docs/robustness.md).
+  // register_pair recentres both clouds in double on the target's centroid
+  // before the float stages, and shifts every transform back.
   SECTION("double clouds at Karlsruhe's UTM coordinates") { check_registered_at(utm_double(), 0.1, 0.1); }
   SECTION("float clouds 1e6 m from the origin") { check_registered_at(utm_float(), 0.1, 0.1); }
-}
-
-TEST_CASE("robustness: huge coordinates (UTM offsets) recentred by the caller", "[robustness]") {
-  // The workaround until the pipeline recentres itself: subtract one common
-  // offset in double, register, conjugate the answer back.
-  const auto& pair = suburban_pair();
-  const Points3d source = pair.source.xyz.cast<double>().colwise() + kUtmKarlsruhe;
-  const Points3d target = pair.target.xyz.cast<double>().colwise() + kUtmKarlsruhe;
-  const Eigen::Vector3d common = target.rowwise().mean();
-  const Points3d source_local = source.colwise() - common, target_local = target.colwise() - common;
-  UtmRun run;
-  run.result = eadreg::align(source_local, target_local, default_options());
-  run.result.T_target_source = translation(common) * run.result.T_target_source * translation(-common);
-  run.truth = translation(kUtmKarlsruhe) * pair.T_target_source * translation(-kUtmKarlsruhe);
-  run.centre = source.rowwise().mean();
-  check_registered_at(run, 0.1, 0.1);
 }
 
 TEST_CASE("robustness: mismatched densities (VLP-16 against HDL-64E)", "[robustness]") {
@@ -499,10 +471,9 @@ TEST_CASE("robustness: source equal to target", "[robustness]") {
   CHECK(rre(r.T_target_source, Transform::Identity()) < 1e-2);
 }
 
-TEST_CASE("robustness: source equal to target gives the identity to 1e-6", "[robustness][!shouldfail][known-gap]") {
-  // Today: ~3e-4. The two clouds get different random subsets (seeds 2s and
-  // 2s+1), so the dense refinement's fixpoint is not exactly the identity
-  // (docs/robustness.md).
+TEST_CASE("robustness: source equal to target gives the identity to 1e-6", "[robustness]") {
+  // Both clouds use one subset seed, so they are preprocessed identically and
+  // every stage's fixpoint is the identity.
   const RegistrationResult& r = self_result();
   INFO("max |T - I| " << (r.T_target_source - Transform::Identity()).cwiseAbs().maxCoeff());
   CHECK((r.T_target_source - Transform::Identity()).cwiseAbs().maxCoeff() < 1e-6);

@@ -3,7 +3,7 @@
 //
 // A point type P is supported when point_traits<P> is specialised with
 //   static constexpr bool is_specialized = true;
-//   static Eigen::Vector3f xyz(const P&);
+//   static Eigen::Vector3d xyz(const P&);   // or Vector3f
 // Specialisations are already provided for any struct with x, y, z members
 // (pcl::PointXYZ and friends, without including PCL) and for Eigen fixed-size
 // vectors of size 3 or 4 (the fourth coordinate is ignored).
@@ -11,7 +11,9 @@
 // A cloud type C is supported when cloud_traits<C> is specialised with
 //   static constexpr bool is_specialized = true;
 //   static std::size_t size(const C&);
-//   static Eigen::Vector3f point(const C&, std::size_t i);
+//   static Eigen::Vector3d point(const C&, std::size_t i);   // or Vector3f
+// Return double to keep UTM-sized coordinates exact: the pipeline recentres
+// in double before its float stages.
 // Provided: std::vector<P> of any supported P, and Eigen matrices that are
 // 3xN (one point per column) or Nx3 (one point per row). For a matrix whose
 // shape is only known at run time, rows() == 3 means 3xN, otherwise cols()
@@ -63,8 +65,8 @@ template <typename P>
 struct point_traits<P, std::enable_if_t<detail::has_xyz_members<P>::value &&
                                         !detail::is_eigen_dense<P>::value>> {
   static constexpr bool is_specialized = true;
-  static Eigen::Vector3f xyz(const P& p) {
-    return {static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z)};
+  static Eigen::Vector3d xyz(const P& p) {
+    return {static_cast<double>(p.x), static_cast<double>(p.y), static_cast<double>(p.z)};
   }
 };
 
@@ -72,8 +74,8 @@ struct point_traits<P, std::enable_if_t<detail::has_xyz_members<P>::value &&
 template <typename P>
 struct point_traits<P, std::enable_if_t<detail::is_eigen_point<P>::value>> {
   static constexpr bool is_specialized = true;
-  static Eigen::Vector3f xyz(const P& p) {
-    return Eigen::Vector3f(static_cast<float>(p(0)), static_cast<float>(p(1)), static_cast<float>(p(2)));
+  static Eigen::Vector3d xyz(const P& p) {
+    return Eigen::Vector3d(static_cast<double>(p(0)), static_cast<double>(p(1)), static_cast<double>(p(2)));
   }
 };
 
@@ -88,9 +90,7 @@ template <typename P, typename A>
 struct cloud_traits<std::vector<P, A>, std::enable_if_t<point_traits<P>::is_specialized>> {
   static constexpr bool is_specialized = true;
   static std::size_t size(const std::vector<P, A>& c) { return c.size(); }
-  static Eigen::Vector3f point(const std::vector<P, A>& c, std::size_t i) {
-    return point_traits<P>::xyz(c[i]);
-  }
+  static auto point(const std::vector<P, A>& c, std::size_t i) { return point_traits<P>::xyz(c[i]); }
 };
 
 /// Eigen matrices, 3xN or Nx3.
@@ -112,18 +112,19 @@ struct cloud_traits<M, std::enable_if_t<detail::is_eigen_cloud<M>::value>> {
   static std::size_t size(const M& m) {
     return static_cast<std::size_t>(column_major_points(m) ? m.cols() : m.rows());
   }
-  static Eigen::Vector3f point(const M& m, std::size_t i) {
+  static Eigen::Vector3d point(const M& m, std::size_t i) {
     const auto k = static_cast<Eigen::Index>(i);
     if (column_major_points(m)) {
-      return Eigen::Vector3f(static_cast<float>(m(0, k)), static_cast<float>(m(1, k)), static_cast<float>(m(2, k)));
+      return Eigen::Vector3d(static_cast<double>(m(0, k)), static_cast<double>(m(1, k)), static_cast<double>(m(2, k)));
     }
-    return Eigen::Vector3f(static_cast<float>(m(k, 0)), static_cast<float>(m(k, 1)), static_cast<float>(m(k, 2)));
+    return Eigen::Vector3d(static_cast<double>(m(k, 0)), static_cast<double>(m(k, 1)), static_cast<double>(m(k, 2)));
   }
 };
 
-/// x, y, z of one point of any supported type.
+/// x, y, z of one point of any supported type, in the precision its traits
+/// give (the built-in ones: double).
 template <typename P>
-Eigen::Vector3f point_xyz(const P& p) {
+auto point_xyz(const P& p) {
   static_assert(point_traits<P>::is_specialized,
                 "eadreg: this point type is not supported. Give it x, y, z members or specialise "
                 "eadreg::point_traits<YourPoint> with is_specialized = true and "
@@ -146,7 +147,20 @@ template <typename C>
 Points3f to_points3f(const C& cloud) {
   const std::size_t n = cloud_size(cloud);
   Points3f out(3, static_cast<Eigen::Index>(n));
-  for (std::size_t i = 0; i < n; ++i) out.col(static_cast<Eigen::Index>(i)) = cloud_traits<C>::point(cloud, i);
+  for (std::size_t i = 0; i < n; ++i) {
+    out.col(static_cast<Eigen::Index>(i)) = cloud_traits<C>::point(cloud, i).template cast<float>();
+  }
+  return out;
+}
+
+/// The same in double, exact for double input (UTM-sized coordinates).
+template <typename C>
+Points3d to_points3d(const C& cloud) {
+  const std::size_t n = cloud_size(cloud);
+  Points3d out(3, static_cast<Eigen::Index>(n));
+  for (std::size_t i = 0; i < n; ++i) {
+    out.col(static_cast<Eigen::Index>(i)) = cloud_traits<C>::point(cloud, i).template cast<double>();
+  }
   return out;
 }
 

@@ -20,6 +20,7 @@
 #include "eadreg/correspondence/geometric_consistency.hpp"
 #include "eadreg/diffusion/autoregressive_refiner.hpp"
 #include "eadreg/diffusion/ddim.hpp"
+#include "eadreg/features/degeneracy.hpp"
 #include "eadreg/features/fpfh.hpp"
 #include "eadreg/features/normals.hpp"
 #include "eadreg/gmm/bgmm_filter.hpp"
@@ -50,6 +51,12 @@ struct PipelineOptions {
   std::size_t min_points = 100;       ///< distinct points after the voxel grid, per cloud
   double min_inlier_ratio = 0.2;      ///< of the dense refinement, below which the answer is low_confidence
   int min_consistent = 6;             ///< correspondences agreeing with the coarse answer
+  DegeneracyOptions degeneracy{};     ///< shape and normal tests on each preprocessed cloud
+  /// When the target's centroid is farther than this from the origin (m),
+  /// both clouds are shifted by it in double before the float stages (UTM
+  /// coordinates) and the answer is shifted back. Scans in a sensor frame are
+  /// never shifted, so the networks see the coordinates they were trained on.
+  double recentre_beyond_m = 1000.0;
 };
 
 /// Superpoints of one level with their descriptors and uncertainties.
@@ -66,6 +73,7 @@ struct CloudFeatures {
   Eigen::Index voxels = 0;
   std::vector<LevelFeatures> levels;    ///< coarse first
   std::unique_ptr<KdTree3f> dense_tree;
+  CloudDegeneracy degeneracy;           ///< when degenerate, no levels are computed
   double preprocess_ms = 0, detector_ms = 0, descriptor_ms = 0;
 };
 
@@ -99,9 +107,14 @@ CloudFeatures describe_cloud(const Points3f& raw, std::uint64_t seed, const Samp
   f.dense = std::move(pre.points);
   f.voxels = pre.voxels;
   f.dense_tree = std::make_unique<KdTree3f>(f.dense);
+  if (f.voxels < static_cast<Eigen::Index>(options.min_points)) {
+    f.preprocess_ms = detail::elapsed_ms(t0);
+    return f;
+  }
+  f.degeneracy = check_degeneracy(*f.dense_tree, options.degeneracy);
   auto t1 = clock::now();
   f.preprocess_ms = detail::elapsed_ms(t0);
-  if (f.voxels < static_cast<Eigen::Index>(options.min_points)) return f;
+  if (f.degeneracy.degenerate) return f;
   std::vector<SuperpointLevel> levels = detector(f.dense);
   f.detector_ms = detail::elapsed_ms(t1);
   auto t2 = clock::now();
@@ -172,20 +185,40 @@ class Pipeline {
   /// empty cloud or NaN/Inf coordinates; other problems are a status.
   template <class SourceCloud, class TargetCloud>
   RegistrationResult register_pair(const SourceCloud& source, const TargetCloud& target) const {
-    const Points3f source_points = to_points3f(source);
-    const Points3f target_points = to_points3f(target);
-    require_finite_cloud(source_points, 1, "register_pair (source)");
-    require_finite_cloud(target_points, 1, "register_pair (target)");
+    const Points3d source_input = to_points3d(source);
+    const Points3d target_input = to_points3d(target);
+    // As float: NaN, Inf and doubles beyond float's range are rejected alike.
+    require_finite_cloud(source_input.cast<float>(), 1, "register_pair (source)");
+    require_finite_cloud(target_input.cast<float>(), 1, "register_pair (target)");
+    validate_options();
+    Eigen::Vector3d offset = target_input.rowwise().mean();
+    if (offset.norm() <= options.recentre_beyond_m) offset.setZero();
+    const Points3f source_points = (source_input.colwise() - offset).cast<float>();
+    const Points3f target_points = (target_input.colwise() - offset).cast<float>();
+    RegistrationResult r = register_local(source_points, target_points);
+    if (!offset.isZero()) {
+      // T in the input frame = translation(offset) * T_local * translation(-offset).
+      const auto shift_back = [&offset](Transform& T) { T.block<3, 1>(0, 3) += offset - T.block<3, 3>(0, 0) * offset; };
+      shift_back(r.T_target_source);
+      shift_back(r.T_coarse);
+      for (Transform& T : r.T_fine_steps) shift_back(T);
+    }
+    return r;
+  }
+
+ private:
+  /// register_pair on clouds already in a frame near the origin.
+  RegistrationResult register_local(const Points3f& source_points, const Points3f& target_points) const {
     using clock = std::chrono::steady_clock;
     const auto start = clock::now();
-    validate_options();
 
     CloudFeatures clouds[2];
     const Points3f* raw[2] = {&source_points, &target_points};
+    // One subset seed for both clouds: the same input gives the same subset.
 #if defined(_OPENMP)
 #pragma omp parallel for num_threads(options.threads > 1 ? 2 : 1) schedule(static)
 #endif
-    for (int c = 0; c < 2; ++c) clouds[c] = describe(*raw[c], options.seed * 2 + static_cast<std::uint64_t>(c));
+    for (int c = 0; c < 2; ++c) clouds[c] = describe(*raw[c], options.seed);
     CloudFeatures& src = clouds[0];
     CloudFeatures& tgt = clouds[1];
 
@@ -193,12 +226,20 @@ class Pipeline {
     r.source_points = static_cast<int>(src.voxels);
     r.target_points = static_cast<int>(tgt.voxels);
     r.stage_times.push_back({"preprocess", src.preprocess_ms + tgt.preprocess_ms});
-    if (src.levels.empty() || tgt.levels.empty()) {
+    const auto min_points = static_cast<Eigen::Index>(options.min_points);
+    if (src.voxels < min_points || tgt.voxels < min_points) {
       r.status = Status::too_few_points;
       r.message = "after the voxel grid the source has " + std::to_string(src.voxels) + " and the target " +
                   std::to_string(tgt.voxels) + " distinct points; at least " + std::to_string(options.min_points) +
                   " are needed";
       return finish(r, start);
+    }
+    for (int c = 0; c < 2; ++c) {
+      if (clouds[c].degeneracy.degenerate) {
+        r.status = Status::degenerate;
+        r.message = std::string(c == 0 ? "the source " : "the target ") + clouds[c].degeneracy.reason;
+        return finish(r, start);
+      }
     }
     r.stage_times.push_back({"detector", src.detector_ms + tgt.detector_ms});
     r.stage_times.push_back({"descriptor", src.descriptor_ms + tgt.descriptor_ms});
@@ -309,7 +350,6 @@ class Pipeline {
     return finish(r, start);
   }
 
- private:
   static int count(const std::vector<bool>& mask) {
     return static_cast<int>(std::count(mask.begin(), mask.end(), true));
   }
@@ -346,6 +386,7 @@ class Pipeline {
       throw invalid_argument("Pipeline: K and S must be >= 0 (0 = the model's)");
     }
     if (options.gmm_components < 1) throw invalid_argument("Pipeline: J must be >= 1");
+    if (!(options.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: recentre_beyond_m must be >= 0");
   }
 
   std::shared_ptr<const Model> model_;
