@@ -4,7 +4,7 @@
 #   scripts/make-dataset.sh OUT [JOBS]
 #
 # OUT/train: 12 sequences x 80 frames, pairs at gaps 8, 10 and 12 (2520 pairs);
-# OUT/val:    3 sequences x 120 frames, pairs at gap 10 (330 pairs).
+# OUT/val:    4 sequences x 90 frames, one per sensor, pairs at gap 10 (320 pairs).
 # Each is a KITTI odometry root (sequences/SS/velodyne, calib.txt, poses/SS.txt,
 # pairs/SS.txt in HRegNet's format) plus labels/ and OUT/manifest.txt. Every
 # sequence has its own seed; train and val seeds never overlap. Seven training
@@ -45,9 +45,10 @@ train 08 1009 rural    vlp32c  80 --gap 8 --gap 10 --gap 12
 train 09 1010 suburban os1_128 80 --gap 8 --gap 10 --gap 12
 train 10 1011 parking  os1_128 80 --gap 8 --gap 10 --gap 12
 train 11 1012 suburban vlp16   80 --gap 8 --gap 10 --gap 12
-val   00 2001 suburban hdl64e  120 --gap 10
-val   01 2002 urban    hdl64e  120 --gap 10
-val   02 2003 rural    vlp32c  120 --gap 10
+val   00 2001 suburban hdl64e  90 --gap 10
+val   01 2002 urban    vlp32c  90 --gap 10
+val   02 2003 rural    vlp16   90 --gap 10
+val   03 2004 parking  os1_128 90 --gap 10
 EOF
 )
 {
