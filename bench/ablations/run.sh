@@ -1,33 +1,68 @@
 #!/usr/bin/env bash
 # Re-measures the paper's ablation tables with `eadreg eval` and prints them
 # as markdown (docs/ablations.md):
-#   bash bench/ablations/run.sh EADREG MODEL LABEL EVAL-ARGS...
-# e.g. bash bench/ablations/run.sh build/release/tools/cli/eadreg models/eadreg.eadw \
-#        "KITTI 00 eval" --pairs ../shared/data/kitti00/pairs/00_eval.txt --scans ../shared/data/kitti00/sequences/00/velodyne
+#   bash bench/ablations/run.sh EADREG MODEL LABEL EVAL-ARGS... [--and EVAL-ARGS...]...
+# Each `--and` starts another eval set (e.g. one simulated sequence each);
+# every row pools the pairs of all sets. Examples:
+#   bash bench/ablations/run.sh build/release/tools/cli/eadreg models/eadreg.eadw \
+#     "KITTI 00 eval" --pairs ../shared/data/kitti00/pairs/00_eval.txt --scans ../shared/data/kitti00/sequences/00/velodyne
+#   bash bench/ablations/run.sh build/release/tools/cli/eadreg models/eadreg.eadw "simulated val" \
+#     --kitti VAL --seq 00 --limit 20 --and --kitti VAL --seq 01 --limit 20
+# EADREG_ABLATION_ROWS=presets prints only the two preset rows.
 set -euo pipefail
+if [ $# -lt 4 ]; then
+  echo "usage: $0 EADREG MODEL LABEL EVAL-ARGS... [--and EVAL-ARGS...]..." >&2
+  exit 2
+fi
 cli="$1" model="$2" label="$3"
 shift 3
 out="$(mktemp -d)"
 trap 'rm -rf "$out"' EXIT
+
+# Split the eval arguments into sets at each --and (stored as NUL-separated files).
+sets=0
+: >"$out/set0"
+for arg in "$@"; do
+  if [ "$arg" = "--and" ]; then
+    sets=$((sets + 1))
+    : >"$out/set$sets"
+  else
+    printf '%s\0' "$arg" >>"$out/set$sets"
+  fi
+done
+
 row() {  # name, then extra eval flags
   local name="$1"
   shift
-  "$cli" eval "$@" --weights "$model" --json "$out/r.json" "${EVAL[@]}" > /dev/null 2>&1
-  /usr/bin/python3 - "$out/r.json" "$name" <<'PY'
-import json, sys
-r = json.load(open(sys.argv[1]))
-f = lambda v: 'n/a' if v is None else f'{v:.3f}'
-print(f"| {sys.argv[2]} | {f(r['rte_mean_m'])} ± {f(r['rte_std_m'])} | {f(r['rre_mean_deg'])} ± {f(r['rre_std_deg'])} | "
-      f"{100 * r['recall']:.1f}% | {r['time_median_ms']:.0f} |")
+  local s jsons=()
+  for s in $(seq 0 "$sets"); do
+    local args=()
+    mapfile -d '' args <"$out/set$s"
+    "$cli" eval "${args[@]}" "$@" --weights "$model" --json "$out/r$s.json" >/dev/null 2>"$out/err" ||
+      { echo "$0: eval failed for '$name':" >&2; cat "$out/err" >&2; exit 1; }
+    jsons+=("$out/r$s.json")
+  done
+  /usr/bin/python3 - "$name" "${jsons[@]}" <<'PY'
+import json, statistics, sys
+pairs = [p for path in sys.argv[2:] for p in json.load(open(path))['per_pair']]
+ok = [p for p in pairs if p['success']]
+def mean_std(key):
+    if not ok:
+        return 'n/a'
+    values = [p[key] for p in ok]
+    return f"{statistics.fmean(values):.3f} ± {statistics.pstdev(values):.3f}"
+print(f"| {sys.argv[1]} | {len(pairs)} | {mean_std('rte_m')} | {mean_std('rre_deg')} | "
+      f"{100 * len(ok) / len(pairs):.1f}% | {statistics.median(p['ms'] for p in pairs):.0f} |")
 PY
 }
-EVAL=("$@")
+
 echo "### $label"
 echo
-echo "| setting | RTE (m) | RRE (°) | recall | time (ms, median) |"
-echo "| --- | --- | --- | --- | --- |"
+echo "| setting | pairs | RTE (m) | RRE (°) | recall | time (ms, median) |"
+echo "| --- | --- | --- | --- | --- | --- |"
 row "default (kitti preset)"
 row "paper preset" --preset paper
+[ "${EADREG_ABLATION_ROWS:-all}" = presets ] && exit 0
 row "default, only coarse (+ dense refinement)" --only-coarse
 row "default, without GMM" --no-gmm
 for J in 12 16 32; do row "default, J = $J" --clusters $J; done
