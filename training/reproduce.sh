@@ -28,6 +28,12 @@ if [ ! -f "$work/sim.done" ]; then
   "$sim" --seed 3102 --style urban --sensor hdl64e --frames 60 --out "$work/sim_train" --sequence 01 --quiet
   "$sim" --seed 3103 --style rural --sensor hdl64e --frames 60 --out "$work/sim_train" --sequence 02 --quiet
   "$sim" --seed 3104 --style suburban --sensor vlp32c --frames 60 --out "$work/sim_train" --sequence 03 --quiet
+  "$sim" --seed 3105 --style rural --sensor vlp16 --frames 60 --out "$work/sim_train" --sequence 04 --quiet
+  "$sim" --seed 3106 --style parking --sensor os1_128 --frames 60 --out "$work/sim_train" --sequence 05 --quiet
+  "$sim" --seed 3107 --style urban --sensor vlp16 --frames 60 --out "$work/sim_train" --sequence 06 --quiet
+  "$sim" --seed 3108 --style suburban --sensor os1_128 --frames 60 --out "$work/sim_train" --sequence 07 --quiet
+  "$sim" --seed 3109 --style parking --sensor hdl64e --frames 60 --out "$work/sim_train" --sequence 08 --quiet
+  "$sim" --seed 3110 --style urban --sensor vlp32c --frames 60 --out "$work/sim_train" --sequence 09 --quiet
   "$sim" --seed 4101 --style suburban --sensor hdl64e --frames 40 --out "$work/sim_val" --sequence 00 --quiet
   "$sim" --seed 4102 --style urban --sensor os1_128 --frames 40 --out "$work/sim_val" --sequence 01 --quiet
   touch "$work/sim.done"
@@ -35,7 +41,7 @@ fi
 train_sets=()
 if [ ! -f "$work/dump.done" ]; then
   rm -rf "$work/dump_"*
-  for s in 00 01 02 03; do "$cli" dump --kitti "$work/sim_train" --seq $s --out "$work/dump_sim_train" --name sim$s "${dump[@]}"; done
+  for s in 00 01 02 03 04 05 06 07 08 09; do "$cli" dump --kitti "$work/sim_train" --seq $s --out "$work/dump_sim_train" --name sim$s "${dump[@]}"; done
   for s in 00 01; do "$cli" dump --kitti "$work/sim_val" --seq $s --out "$work/dump_sim_val" --name val$s "${dump[@]}"; done
   if [ -d "$kitti/sequences/00" ]; then
     "$python" training/kitti_pairs.py "$kitti" --refined "$kitti/pairs/00_train.txt" --out "$work/kitti_train_pairs.txt"
