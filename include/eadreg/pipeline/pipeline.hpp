@@ -49,7 +49,10 @@ struct PipelineOptions {
   std::uint64_t seed = 0;    ///< subsets and the DDIM noise
   int threads = 1;           ///< the two clouds are processed in parallel when > 1 and OpenMP is on
   std::size_t min_points = 100;       ///< distinct points after the voxel grid, per cloud
-  double min_inlier_ratio = 0.2;      ///< of the dense refinement, below which the answer is low_confidence
+  /// Of the dense refinement, below which the answer is low_confidence. Wrong
+  /// answers on repetitive scenes (simulated OS1-128 parking) reach 0.20-0.22;
+  /// right ones measure >= 0.30 there, >= 0.40 on the other sensors, >= 0.57 on KITTI.
+  double min_inlier_ratio = 0.3;
   int min_consistent = 6;             ///< correspondences agreeing with the coarse answer
   DegeneracyOptions degeneracy{};     ///< shape and normal tests on each preprocessed cloud
   /// When the target's centroid is farther than this from the origin (m),
