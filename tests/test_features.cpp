@@ -1,4 +1,5 @@
-// Tests of normals, geometric uncertainty and FPFH (features/), including the
+// Tests of normals, geometric uncertainty, FPFH, the ground mask and the
+// degeneracy tests (features/), including the
 // comparison with Open3D's compute_fpfh_feature through tests/python/fpfh_open3d.py.
 #include <catch2/catch.hpp>
 
@@ -17,7 +18,9 @@
 #include <string>
 #include <vector>
 
+#include <eadreg/features/degeneracy.hpp>
 #include <eadreg/features/fpfh.hpp>
+#include <eadreg/features/ground.hpp>
 #include <eadreg/features/normals.hpp>
 #include <eadreg/features/uncertainty.hpp>
 #include <eadreg/sampling/wfps.hpp>
@@ -461,4 +464,87 @@ TEST_CASE("compute_levels equals one compute per level", "[features][fpfh]") {
   CHECK(levels[2].descriptors == policy.compute(cloud, tree, b, 0.9f).descriptors);
   CHECK(levels[2].uncertainty == policy.compute(cloud, tree, b, 0.9f).uncertainty);
   CHECK_THROWS_AS(policy.compute_levels(cloud, tree, {a, b}, {0.6f}), eadreg::invalid_argument);
+}
+
+namespace {
+/// Points on an axis-aligned rectangle {x0..x1} x {y0..y1} at height z, or on
+/// a vertical wall x = x0 (y0..y1, z0..z1) when `wall`.
+void add_grid(std::vector<Eigen::Vector3f>& pts, float a0, float a1, float b0, float b1, float c, bool wall, float step = 0.3f) {
+  for (float a = a0; a <= a1; a += step) {
+    for (float b = b0; b <= b1; b += step) pts.emplace_back(wall ? Eigen::Vector3f(c, a, b) : Eigen::Vector3f(a, b, c));
+  }
+}
+eadreg::Points3f to_matrix(const std::vector<Eigen::Vector3f>& pts) {
+  eadreg::Points3f m(3, static_cast<Eigen::Index>(pts.size()));
+  for (std::size_t i = 0; i < pts.size(); ++i) m.col(static_cast<Eigen::Index>(i)) = pts[i];
+  return m;
+}
+}  // namespace
+
+TEST_CASE("ground superpoints: the horizontal surface at the ground level only", "[features][ground]") {
+  // Ground at z = -1.7, a wall at x = 8 and a flat roof 3 m above the ground.
+  std::vector<Eigen::Vector3f> pts;
+  add_grid(pts, -10.0f, 10.0f, -10.0f, 10.0f, -1.7f, false);
+  add_grid(pts, -10.0f, 10.0f, -1.7f, 4.0f, 8.0f, true);
+  add_grid(pts, 2.0f, 5.0f, 2.0f, 5.0f, 1.3f, false);
+  const eadreg::Points3f dense = to_matrix(pts);
+  const eadreg::KdTree3f tree(dense);
+  // 12 superpoints on the ground, one on the wall, one on the roof.
+  eadreg::Points3f queries(3, 14);
+  for (Eigen::Index i = 0; i < 12; ++i) queries.col(i) << -6.0f + static_cast<float>(i), 0.3f * static_cast<float>(i % 4), -1.7f;
+  queries.col(12) << 8.0f, 0.0f, 1.0f;
+  queries.col(13) << 3.5f, 3.5f, 1.3f;
+  std::vector<bool> expected(14, true);
+  expected[12] = expected[13] = false;
+  CHECK(eadreg::ground_superpoints(tree, queries, {}) == expected);
+  // A band that reaches the roof masks it too.
+  eadreg::GroundMaskOptions wide;
+  wide.band_m = 3.5f;
+  expected[13] = true;
+  CHECK(eadreg::ground_superpoints(tree, queries, {}, wide) == expected);
+  // Fewer horizontal superpoints than min_horizontal: no ground level, nothing masked.
+  eadreg::GroundMaskOptions strict;
+  strict.min_horizontal = 14;
+  CHECK(eadreg::ground_superpoints(tree, queries, {}, strict) == std::vector<bool>(14, false));
+  eadreg::GroundMaskOptions bad;
+  bad.band_m = -1.0f;
+  CHECK_THROWS_AS(eadreg::ground_superpoints(tree, queries, {}, bad), eadreg::invalid_argument);
+}
+
+TEST_CASE("degeneracy: lines, planes and tunnels are named, a room is not", "[features][degeneracy]") {
+  std::vector<Eigen::Vector3f> line, plane, tunnel, room;
+  for (int i = 0; i < 300; ++i) line.emplace_back(0.1f * static_cast<float>(i), 0.05f * static_cast<float>(i), 0.0f);
+  add_grid(plane, -10.0f, 10.0f, -10.0f, 10.0f, 0.0f, false);
+  // Tunnel along x: floor, ceiling and two walls, nothing facing x.
+  add_grid(tunnel, -15.0f, 15.0f, -3.0f, 3.0f, 0.0f, false);
+  add_grid(tunnel, -15.0f, 15.0f, -3.0f, 3.0f, 5.0f, false);
+  for (float x = -15.0f; x <= 15.0f; x += 0.3f) {
+    for (float z = 0.0f; z <= 5.0f; z += 0.3f) {
+      tunnel.emplace_back(x, -3.0f, z);
+      tunnel.emplace_back(x, 3.0f, z);
+    }
+  }
+  room = tunnel;  // close both ends
+  add_grid(room, -3.0f, 3.0f, 0.0f, 5.0f, -15.0f, true);
+  add_grid(room, -3.0f, 3.0f, 0.0f, 5.0f, 15.0f, true);
+  const auto check = [](const std::vector<Eigen::Vector3f>& pts) {
+    const eadreg::Points3f m = to_matrix(pts);
+    return eadreg::check_degeneracy(eadreg::KdTree3f(m));
+  };
+  const eadreg::CloudDegeneracy l = check(line), p = check(plane), t = check(tunnel), r = check(room);
+  CHECK(l.degenerate);
+  CHECK_THAT(l.reason, Catch::StartsWith("is collinear"));
+  CHECK(p.degenerate);
+  CHECK_THAT(p.reason, Catch::StartsWith("is planar"));
+  CHECK(p.axis_std_m(2) < 1e-6);
+  CHECK(t.degenerate);
+  CHECK_THAT(t.reason, Catch::StartsWith("has surface normals that leave translation along"));
+  CHECK(std::abs(t.weakest_direction.x()) > 0.99);
+  CHECK(t.normal_spread < 0.02);
+  CHECK_FALSE(r.degenerate);
+  CHECK(r.normal_spread > 0.02);
+  CHECK(r.reason.empty());
+  eadreg::Points3f two(3, 2);
+  two.setZero();
+  CHECK_THROWS_AS(eadreg::check_degeneracy(eadreg::KdTree3f(two)), eadreg::invalid_argument);
 }

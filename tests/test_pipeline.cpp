@@ -55,6 +55,7 @@ TEST_CASE("paper preset runs Algorithm 1 on both fine levels", "[pipeline]") {
   CHECK(r.T_target_source.allFinite());
   if (r.status != eadreg::Status::degenerate) CHECK(r.T_fine_steps.size() == 4);  // 2 levels x S = 2
   CHECK(r.source_kept + r.source_filtered == 256);
+  CHECK(r.source_ground == 0);  // not in the paper
 }
 
 TEST_CASE("ablations: only coarse and without GMM", "[pipeline]") {
@@ -66,8 +67,10 @@ TEST_CASE("ablations: only coarse and without GMM", "[pipeline]") {
   const eadreg::Pipeline<> pipeline(fixture_model(), options);
   const eadreg::RegistrationResult r = pipeline.register_pair(pair.source.xyz, pair.target.xyz);
   CHECK(r.T_fine_steps.empty());
-  CHECK(r.source_filtered == 0);
-  CHECK(r.target_filtered == 0);
+  // Without GMM only the ground mask removes superpoints.
+  CHECK(r.source_ground > 100);
+  CHECK(r.source_filtered == r.source_ground);
+  CHECK(r.target_filtered == r.target_ground);
   CHECK(r.T_target_source.isApprox(r.T_coarse));
 }
 

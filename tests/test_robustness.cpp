@@ -423,7 +423,10 @@ TEST_CASE("robustness: mismatched densities (VLP-16 against HDL-64E)", "[robustn
   const eadreg::sim::SimulatedScan source = sparse.scan(0), target = dense.scan(5);
   const Transform truth = eadreg::inverse_rigid(dense.T_world_sensor(5)) * sparse.T_world_sensor(0);
   REQUIRE(target.xyz.cols() > 3 * source.xyz.cols());
-  const RegistrationResult r = eadreg::align(source.xyz, target.xyz, default_options());
+  // The shipped model: the fixture's nearest-descriptor scores are not enough
+  // once the ground mask leaves only the structure of the sparse scan.
+  const RegistrationResult r =
+      eadreg::align(source.xyz, target.xyz, {eadreg::Model::load(std::string(EADREG_SOURCE_DIR) + "/models/eadreg.eadw")});
   INFO(eadreg::to_string(r.status) << ": " << r.message);
   CHECK(r.status == Status::ok);
   CHECK(rte(r.T_target_source, truth) < 0.1);

@@ -20,11 +20,11 @@ namespace eadreg::cli {
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius"};
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band"};
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
-  static const std::set<std::string> f{"only-coarse", "no-gmm"};
+  static const std::set<std::string> f{"only-coarse", "no-gmm", "no-ground-mask"};
   return f;
 }
 
@@ -82,6 +82,8 @@ inline PipelineOptions pipeline_options(const Args& args) {
   if (args.has("radius")) o.descriptor_radii = {static_cast<float>(args.real("radius", 1.2, 0.05, 100.0))};
   o.only_coarse = args.flag("only-coarse");
   o.use_gmm = !args.flag("no-gmm");
+  if (args.flag("no-ground-mask")) o.mask_ground = false;
+  if (args.has("ground-band")) o.ground.band_m = static_cast<float>(args.real("ground-band", 1.5, 0.0, 100.0));
   return o;
 }
 

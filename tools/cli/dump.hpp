@@ -48,8 +48,8 @@ inline void write_mask(const std::string& path, const std::vector<bool>& mask) {
 inline int cmd_dump(const std::vector<std::string>& argv) {
   const Args args(argv,
                   {"kitti", "seq", "interval", "pairs", "scans", "out", "levels", "copies", "augment-yaw", "augment-tilt",
-                   "seed", "clusters", "name", "radius", "bgmm-distance"},
-                  {});
+                   "seed", "clusters", "name", "radius", "bgmm-distance", "ground-band"},
+                  {"no-ground-mask"});
   if (!args.positional().empty()) throw usage_error("dump takes no positional argument, found '" + args.positional()[0] + "'");
   const std::vector<PairJob> jobs = pair_jobs(args);
   const std::string out = args.require("out");
@@ -63,6 +63,10 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
   PipelineOptions options;
   options.gmm_components = static_cast<int>(args.integer("clusters", 8, 1, 256));
   if (args.has("radius")) options.descriptor_radii = {static_cast<float>(args.real("radius", 1.2, 0.05, 100.0))};
+  // The coarse masks are the pipeline's: BGMM (eq. 2) and, unless
+  // --no-ground-mask, not on the ground (features/ground.hpp).
+  options.mask_ground = !args.flag("no-ground-mask");
+  if (args.has("ground-band")) options.ground.band_m = static_cast<float>(args.real("ground-band", 1.5, 0.0, 100.0));
   Preprocessor sampler;
   SuperpointDetector<UniformWeights> detector;
   detector.sizes = levels;
@@ -100,8 +104,17 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
         progress.advance();
         continue;
       }
-      const OutlierFilterResult kept = bhattacharyya ? shape_filter.filter(s.levels[0].points, t.levels[0].points)
-                                                     : filter.filter(s.levels[0].points, t.levels[0].points);
+      OutlierFilterResult kept = bhattacharyya ? shape_filter.filter(s.levels[0].points, t.levels[0].points)
+                                               : filter.filter(s.levels[0].points, t.levels[0].points);
+      if (options.mask_ground) {
+        const auto drop_ground = [&](const CloudFeatures& cloud, std::vector<bool>& mask) {
+          const std::vector<bool> ground =
+              ground_superpoints(*cloud.dense_tree, cloud.levels[0].points, descriptor.normals, options.ground);
+          for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = mask[i] && !ground[i];
+        };
+        drop_ground(s, kept.source_mask);
+        drop_ground(t, kept.target_mask);
+      }
       char leaf[96];
       std::snprintf(leaf, sizeof leaf, "%s_%06zu_%06zu_%02d", name.c_str(), job.source, job.target, copy);
       const std::string dir = out + "/" + leaf;

@@ -22,6 +22,7 @@
 #include "eadreg/diffusion/ddim.hpp"
 #include "eadreg/features/degeneracy.hpp"
 #include "eadreg/features/fpfh.hpp"
+#include "eadreg/features/ground.hpp"
 #include "eadreg/features/normals.hpp"
 #include "eadreg/gmm/bgmm_filter.hpp"
 #include "eadreg/pipeline/model.hpp"
@@ -44,6 +45,8 @@ struct PipelineOptions {
   int gmm_components = 8;    ///< J (eq. 1)
   bool use_gmm = true;       ///< false: the paper's "w/o GMM"
   bool only_coarse = false;  ///< true: the paper's "only coarse"
+  bool mask_ground = true;   ///< keep ground superpoints out of coarse matching (not in the paper)
+  GroundMaskOptions ground{};
   bool use_consistency = true;   ///< pairwise-consistency gate before eq. 9 (not in the paper)
   bool dense_refinement = true;  ///< point-to-plane ICP after the fine stage (not in the paper)
   std::uint64_t seed = 0;    ///< subsets and the DDIM noise
@@ -259,6 +262,14 @@ class Pipeline {
       OutlierFilterResult kept = filter.filter(sc.points, tc.points);
       source_mask = std::move(kept.source_mask);
       target_mask = std::move(kept.target_mask);
+    }
+    if (options.mask_ground) {
+      const std::vector<bool> source_ground = ground_superpoints(*src.dense_tree, sc.points, descriptor.normals, options.ground);
+      const std::vector<bool> target_ground = ground_superpoints(*tgt.dense_tree, tc.points, descriptor.normals, options.ground);
+      r.source_ground = count(source_ground);
+      r.target_ground = count(target_ground);
+      for (std::size_t i = 0; i < source_mask.size(); ++i) source_mask[i] = source_mask[i] && !source_ground[i];
+      for (std::size_t i = 0; i < target_mask.size(); ++i) target_mask[i] = target_mask[i] && !target_ground[i];
     }
     r.source_kept = count(source_mask);
     r.target_kept = count(target_mask);

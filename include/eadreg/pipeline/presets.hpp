@@ -1,13 +1,14 @@
 #pragma once
 // Named pipeline settings. `kitti()` is the default: the paper's pipeline plus
-// two stages the paper lacks, kept because they measurably help
+// three stages the paper lacks, kept because they measurably help
 // (docs/ablations.md). `paper()` is faithful to the paper.
 #include "eadreg/pipeline/pipeline.hpp"
 
 namespace eadreg::presets {
 
-/// Default for outdoor LiDAR pairs (KITTI-like): consistency gate before the
-/// coarse solver and point-to-plane refinement after the fine stage.
+/// Default for outdoor LiDAR pairs (KITTI-like): ground superpoints kept out
+/// of coarse matching, a consistency gate before the coarse solver and
+/// point-to-plane refinement after the fine stage.
 /// Coarse matching runs on 1024 superpoints (256 leave too few true matches
 /// among FPFH candidates, docs/ablations.md), then one fine level of 1024.
 inline PipelineOptions kitti() {
@@ -24,6 +25,7 @@ inline PipelineOptions paper() {
   o.descriptor_radii = {2.0f};
   o.use_consistency = false;
   o.dense_refinement = false;
+  o.mask_ground = false;
   return o;
 }
 

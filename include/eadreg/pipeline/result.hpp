@@ -50,8 +50,10 @@ struct RegistrationResult {
   int target_points = 0;
   int source_kept = 0;             ///< coarse superpoints kept by the outlier filter (eq. 2)
   int target_kept = 0;
-  int source_filtered = 0;         ///< coarse superpoints removed by the outlier filter
+  int source_filtered = 0;         ///< coarse superpoints removed by the outlier filter or the ground mask
   int target_filtered = 0;
+  int source_ground = 0;           ///< coarse superpoints on the ground (PipelineOptions::mask_ground)
+  int target_ground = 0;
 
   std::vector<StageTime> stage_times;  ///< in pipeline order
   double total_ms = 0.0;
