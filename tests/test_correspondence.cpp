@@ -18,6 +18,7 @@
 
 #include "eadreg/correspondence/candidates.hpp"
 #include "eadreg/correspondence/features.hpp"
+#include "eadreg/correspondence/geometric_consistency.hpp"
 
 using namespace eadreg;
 
@@ -437,4 +438,37 @@ TEST_CASE("the numpy recipe of docs/features.md builds the same tensors", "[feat
   REQUIRE(status != -1);
   REQUIRE(WIFEXITED(status));
   CHECK(WEXITSTATUS(status) == 0);
+}
+
+TEST_CASE("SpectralConsistency::hypotheses: the largest consistent set first, then the one it does not explain",
+          "[consistency]") {
+  // 40 matches at the identity (scan rings, rows of parked cars), 25 under the
+  // true motion, 60 random: the true motion must come second.
+  const Points3f source = random_points(125, 11);
+  Transform T_true = Transform::Identity();
+  T_true.topLeftCorner<3, 3>() = Eigen::AngleAxisd(0.17, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  T_true.topRightCorner<3, 1>() = Eigen::Vector3d(6.0, 1.5, 0.2);
+  ScoredCorrespondences c;
+  c.source = source;
+  c.target = random_points(125, 12);
+  c.target.leftCols(40) = source.leftCols(40);
+  c.target.middleCols(40, 25) = transform_points(T_true, source.middleCols(40, 25));
+  c.score = Eigen::VectorXf::Ones(125);
+
+  const SpectralConsistency gate;
+  const std::vector<ConsistencyResult> found = gate.hypotheses(c, 3);
+  REQUIRE(found.size() >= 2);
+  CHECK((found[0].T_target_source - Transform::Identity()).norm() < 1e-4);
+  CHECK(found[0].inliers >= 40);
+  CHECK((found[1].T_target_source - T_true).norm() < 1e-4);
+  CHECK(found[1].inliers >= 25);
+  CHECK(found[1].weights.segment(40, 25).minCoeff() > 0.0f);
+  CHECK(found[1].weights.head(40).maxCoeff() == 0.0f);
+
+  const ConsistencyResult best = gate.filter(c);
+  REQUIRE(best.valid);
+  CHECK(best.T_target_source.isApprox(found[0].T_target_source));
+  CHECK_THROWS_AS(gate.hypotheses(c, 0), invalid_argument);
+  c.score(3) = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_AS(gate.hypotheses(c, 2), invalid_argument);
 }

@@ -107,6 +107,10 @@ TEST_CASE("pipeline input checks", "[pipeline]") {
   eadreg::PipelineOptions bad = eadreg::presets::kitti();
   bad.threads = 0;
   CHECK_THROWS_AS(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}), eadreg::invalid_argument);
+  bad = eadreg::presets::kitti();
+  bad.coarse_hypotheses = 0;
+  CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}),
+                    Catch::Contains("coarse_hypotheses"));
   // A model trained on other descriptors cannot drive this pipeline.
   CHECK_THROWS_WITH(eadreg::Pipeline<>(eadreg::Model::from_weights(eadreg_test::fixture_weights(16))),
                     Catch::Contains("16-d"));

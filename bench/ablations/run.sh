@@ -51,20 +51,23 @@ def mean_std(key):
         return 'n/a'
     values = [p[key] for p in ok]
     return f"{statistics.fmean(values):.3f} ± {statistics.pstdev(values):.3f}"
+wrong_ok = sum(1 for p in pairs if p['status'] == 'ok' and not p['success'])
 print(f"| {sys.argv[1]} | {len(pairs)} | {mean_std('rte_m')} | {mean_std('rre_deg')} | "
-      f"{100 * len(ok) / len(pairs):.1f}% | {statistics.median(p['ms'] for p in pairs):.0f} |")
+      f"{100 * len(ok) / len(pairs):.1f}% | {wrong_ok} | {statistics.median(p['ms'] for p in pairs):.0f} |")
 PY
 }
 
 echo "### $label"
 echo
-echo "| setting | pairs | RTE (m) | RRE (°) | recall | time (ms, median) |"
-echo "| --- | --- | --- | --- | --- | --- |"
+echo "| setting | pairs | RTE (m) | RRE (°) | recall | wrong, reported ok | time (ms, median) |"
+echo "| --- | --- | --- | --- | --- | --- | --- |"
 row "default (kitti preset)"
 row "paper preset" --preset paper
 [ "${EADREG_ABLATION_ROWS:-all}" = presets ] && exit 0
 row "default, only coarse (+ dense refinement)" --only-coarse
 row "default, without GMM" --no-gmm
+row "default, without the ground mask" --no-ground-mask
+row "default, one coarse answer" --hypotheses 1
 for J in 12 16 32; do row "default, J = $J" --clusters $J; done
 for K in 1 3 5 7; do row "default, fine K = $K" --fine-K $K; done
 for S in 1 2 4 5 6; do row "default, S = $S" --steps $S; done

@@ -20,7 +20,7 @@ namespace eadreg::cli {
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band"};
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "hypotheses"};
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
@@ -84,6 +84,7 @@ inline PipelineOptions pipeline_options(const Args& args) {
   o.use_gmm = !args.flag("no-gmm");
   if (args.flag("no-ground-mask")) o.mask_ground = false;
   if (args.has("ground-band")) o.ground.band_m = static_cast<float>(args.real("ground-band", 1.5, 0.0, 100.0));
+  if (args.has("hypotheses")) o.coarse_hypotheses = static_cast<int>(args.integer("hypotheses", 3, 1, 64));
   return o;
 }
 

@@ -4,7 +4,7 @@
 // wrong ones rarely do. The default preset runs it between the coarse
 // predictor (eq. 6-8) and the weighted solver (eq. 9) so that a handful of
 // gross outliers cannot drag the least-squares answer; the `paper` preset
-// uses NullConsistency.
+// turns it off (PipelineOptions::use_consistency).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -48,7 +48,22 @@ class SpectralConsistency {
  public:
   SpectralConsistencyOptions options;
 
+  /// The best consistent set; `valid` is false when there is none.
   ConsistencyResult filter(const ScoredCorrespondences& c) const {
+    std::vector<ConsistencyResult> found = hypotheses(c, 1);
+    if (found.empty()) {
+      ConsistencyResult none;
+      none.weights = Eigen::VectorXf::Zero(c.score.size());
+      return none;
+    }
+    return std::move(found.front());
+  }
+
+  /// Up to `count` valid answers, best first: each next one is searched among
+  /// the candidates that no earlier answer explains. Repetitive scenes (rows
+  /// of parked cars, scan rings) give a wrong clique that outvotes the true
+  /// motion; the true one is then usually the second.
+  std::vector<ConsistencyResult> hypotheses(const ScoredCorrespondences& c, int count) const {
     const Eigen::Index n_all = c.source.cols();
     if (c.target.cols() != n_all || c.score.size() != n_all) {
       throw invalid_argument("SpectralConsistency: source, target and score sizes differ");
@@ -56,9 +71,9 @@ class SpectralConsistency {
     if (!c.score.allFinite() || (n_all > 0 && c.score.minCoeff() < 0)) {
       throw invalid_argument("SpectralConsistency: scores must be finite and >= 0");
     }
-    ConsistencyResult result;
-    result.weights = Eigen::VectorXf::Zero(n_all);
-    if (n_all < options.min_inliers) return result;
+    if (count < 1) throw invalid_argument("SpectralConsistency: count must be >= 1");
+    std::vector<ConsistencyResult> found;
+    if (n_all < options.min_inliers) return found;
 
     // Highest scores first; ties by index for determinism.
     std::vector<int> order(static_cast<std::size_t>(n_all));
@@ -80,19 +95,59 @@ class SpectralConsistency {
         compat(a, b) = compat(b, a) = v;
       }
     }
-    Eigen::VectorXf v = Eigen::VectorXf::Ones(m) / std::sqrt(static_cast<float>(m));
+    const float gate2 = options.inlier_distance * options.inlier_distance;
+    Eigen::VectorXf active = Eigen::VectorXf::Ones(m);  // 1 for candidates no answer explains yet
+    while (static_cast<int>(found.size()) < count) {
+      const std::vector<int> best = largest_clique(compat, active);
+      if (static_cast<int>(best.size()) < options.min_inliers) break;
+      Points3f src(3, static_cast<Eigen::Index>(best.size())), tgt(3, static_cast<Eigen::Index>(best.size()));
+      for (std::size_t i = 0; i < best.size(); ++i) {
+        src.col(static_cast<Eigen::Index>(i)) = c.source.col(order[static_cast<std::size_t>(best[i])]);
+        tgt.col(static_cast<Eigen::Index>(i)) = c.target.col(order[static_cast<std::size_t>(best[i])]);
+      }
+      const auto fit = weighted_kabsch(src, tgt, Eigen::VectorXd::Ones(src.cols()));
+      if (!fit.ok()) break;
+
+      ConsistencyResult result;
+      result.weights = Eigen::VectorXf::Zero(n_all);
+      const Points3f warped = transform_points(fit.T_target_source, c.source);
+      for (Eigen::Index i = 0; i < n_all; ++i) {
+        if ((warped.col(i) - c.target.col(i)).squaredNorm() <= gate2) {
+          result.weights(i) = std::max(c.score(i), 1e-6f);
+          ++result.inliers;
+        }
+      }
+      for (int a = 0; a < m; ++a) {
+        if (result.weights(order[static_cast<std::size_t>(a)]) > 0.0f) active(a) = 0.0f;
+      }
+      for (int member : best) active(member) = 0.0f;  // so the loop always shrinks the pool
+      result.T_target_source = fit.T_target_source;
+      result.valid = result.inliers >= options.min_inliers;
+      if (!result.valid) break;
+      found.push_back(std::move(result));
+    }
+    return found;
+  }
+
+ private:
+  /// Indices (into `compat`) of the largest greedy clique among active candidates.
+  std::vector<int> largest_clique(const Eigen::MatrixXf& compat, const Eigen::VectorXf& active) const {
+    const auto m = static_cast<int>(compat.rows());
+    Eigen::VectorXf v = active / std::sqrt(std::max(1.0f, active.sum()));
     for (int it = 0; it < options.power_iterations; ++it) {
-      Eigen::VectorXf next = compat * v;
+      Eigen::VectorXf next = (compat * v).cwiseProduct(active);
       const float norm = next.norm();
       if (norm <= 0.0f) break;
       v = next / norm;
     }
-    std::vector<int> by_eigen(static_cast<std::size_t>(m));
-    std::iota(by_eigen.begin(), by_eigen.end(), 0);
+    std::vector<int> by_eigen;
+    for (int a = 0; a < m; ++a) {
+      if (active(a) > 0.0f) by_eigen.push_back(a);
+    }
     std::stable_sort(by_eigen.begin(), by_eigen.end(), [&](int a, int b) { return v(a) > v(b); });
 
     std::vector<int> best;
-    const int seeds = std::min(options.seeds, m);
+    const int seeds = std::min(options.seeds, static_cast<int>(by_eigen.size()));
     std::vector<int> clique;
     for (int s = 0; s < seeds; ++s) {
       clique.assign(1, by_eigen[static_cast<std::size_t>(s)]);
@@ -109,38 +164,7 @@ class SpectralConsistency {
       }
       if (clique.size() > best.size()) best = clique;
     }
-    if (static_cast<int>(best.size()) < options.min_inliers) return result;
-
-    Points3f src(3, static_cast<Eigen::Index>(best.size())), tgt(3, static_cast<Eigen::Index>(best.size()));
-    for (std::size_t i = 0; i < best.size(); ++i) {
-      src.col(static_cast<Eigen::Index>(i)) = c.source.col(order[static_cast<std::size_t>(best[i])]);
-      tgt.col(static_cast<Eigen::Index>(i)) = c.target.col(order[static_cast<std::size_t>(best[i])]);
-    }
-    const auto fit = weighted_kabsch(src, tgt, Eigen::VectorXd::Ones(src.cols()));
-    if (!fit.ok()) return result;
-
-    const Points3f warped = transform_points(fit.T_target_source, c.source);
-    const float gate2 = options.inlier_distance * options.inlier_distance;
-    for (Eigen::Index i = 0; i < n_all; ++i) {
-      if ((warped.col(i) - c.target.col(i)).squaredNorm() <= gate2) {
-        result.weights(i) = std::max(c.score(i), 1e-6f);
-        ++result.inliers;
-      }
-    }
-    result.T_target_source = fit.T_target_source;
-    result.valid = result.inliers >= options.min_inliers;
-    return result;
-  }
-};
-
-/// Keeps every correspondence with its score as weight (the paper's coarse stage).
-struct NullConsistency {
-  ConsistencyResult filter(const ScoredCorrespondences& c) const {
-    ConsistencyResult result;
-    result.weights = c.score;
-    result.inliers = static_cast<int>(c.score.size());
-    result.valid = true;
-    return result;
+    return best;
   }
 };
 

@@ -49,14 +49,26 @@ struct PipelineOptions {
   GroundMaskOptions ground{};
   bool use_consistency = true;   ///< pairwise-consistency gate before eq. 9 (not in the paper)
   bool dense_refinement = true;  ///< point-to-plane ICP after the fine stage (not in the paper)
+  /// Target normals for the dense refinement: the 32 nearest within 3 m. Dense
+  /// scans find their 32 within ~1 m (no change); on sparse VLP-16 rings a 1 m
+  /// radius sees one ring, and the rotation error grew to ~0.3-0.5 degrees.
+  NormalOptions dense_normals{Neighbourhood{3.0f, 32}};
   std::uint64_t seed = 0;    ///< subsets and the DDIM noise
   int threads = 1;           ///< the two clouds are processed in parallel when > 1 and OpenMP is on
   std::size_t min_points = 100;       ///< distinct points after the voxel grid, per cloud
-  /// Of the dense refinement, below which the answer is low_confidence. Wrong
-  /// answers on repetitive scenes (simulated OS1-128 parking) reach 0.20-0.22;
-  /// right ones measure >= 0.30 there, >= 0.40 on the other sensors, >= 0.57 on KITTI.
-  double min_inlier_ratio = 0.3;
+  /// Support the dense refinement must find, else the answer is low_confidence.
+  /// Ground points lie on a plane at any horizontal offset, so wrong answers
+  /// keep their ground: on simulated OS1-128 parking they reach inlier ratios
+  /// of 0.20-0.24, above right VLP-16 answers (0.17-0.29). The structure ratio
+  /// (inliers on walls, poles, cars) separates them: wrong or metre-off
+  /// answers <= 0.055 on every simulated sensor, right ones >= 0.068, KITTI >= 0.33.
+  double min_inlier_ratio = 0.1;
+  double min_structure_ratio = 0.06;
   int min_consistent = 6;             ///< correspondences agreeing with the coarse answer
+  /// Coarse answers (consistency cliques, best first) tried in turn while the
+  /// final check fails. On simulated OS1-128 parking rows and VLP-16 rings the
+  /// largest clique can be a repetitive structure; the true motion comes next.
+  int coarse_hypotheses = 3;
   DegeneracyOptions degeneracy{};     ///< shape and normal tests on each preprocessed cloud
   /// When the target's centroid is farther than this from the origin (m),
   /// both clouds are shifted by it in double before the float stages (UTM
@@ -288,15 +300,20 @@ class Pipeline {
     const CoarsePrediction coarse = predictor.predict(sc.ref(), tc.ref(), source_mask, target_mask,
                                                       static_cast<std::size_t>(coarse_k), model_->coarse());
     r.coarse_confidence = coarse.net.confidence.mean();
+    std::vector<Transform> coarse_answers;
     if (options.use_consistency) {
-      const ConsistencyResult gate = consistency.filter(candidate_correspondences(coarse, tc));
-      if (!gate.valid || gate.inliers < options.min_consistent) {
+      const std::vector<ConsistencyResult> found =
+          consistency.hypotheses(candidate_correspondences(coarse, tc), options.coarse_hypotheses);
+      for (const ConsistencyResult& h : found) {
+        if (h.inliers >= options.min_consistent) coarse_answers.push_back(h.T_target_source);
+      }
+      if (coarse_answers.empty()) {
         r.status = Status::low_confidence;
-        r.message = "only " + std::to_string(gate.inliers) + " coarse correspondences agree with each other";
+        r.message = "only " + std::to_string(found.empty() ? 0 : found.front().inliers) +
+                    " coarse correspondences agree with each other";
         r.stage_times.push_back({"coarse", detail::elapsed_ms(t)});
         return finish(r, start);
       }
-      r.T_coarse = gate.T_target_source;
     } else {
       const WeightedKabschResult solved = weighted_kabsch(coarse.source_points, coarse.fused_points,
                                                           coarse.net.confidence.cast<double>());
@@ -306,13 +323,34 @@ class Pipeline {
         r.stage_times.push_back({"coarse", detail::elapsed_ms(t)});
         return finish(r, start);
       }
-      r.T_coarse = solved.T_target_source;
+      coarse_answers.push_back(solved.T_target_source);
     }
-    r.T_target_source = r.T_coarse;
     r.stage_times.push_back({"coarse", detail::elapsed_ms(t)});
 
-    // Fine stage: Algorithm 1 on each fine level, coarse to fine.
-    t = clock::now();
+    // Fine and dense stages from each coarse answer in turn, until one passes
+    // the final check; otherwise the best supported one is reported.
+    double fine_ms = 0.0, dense_ms = 0.0;
+    RegistrationResult best;
+    for (std::size_t h = 0; h < coarse_answers.size(); ++h) {
+      RegistrationResult trial = r;
+      trial.T_coarse = coarse_answers[h];
+      trial.coarse_hypothesis = static_cast<int>(h);
+      refine(trial, src, tgt, fine_ms, dense_ms);
+      if (h == 0 || trial.ok() || (!best.ok() && trial.structure_ratio > best.structure_ratio)) best = std::move(trial);
+      if (best.ok()) break;
+    }
+    best.stage_times.push_back({"fine", fine_ms});
+    if (options.dense_refinement) best.stage_times.push_back({"dense_refine", dense_ms});
+    return finish(best, start);
+  }
+
+  /// Algorithm 1 on each fine level from r.T_coarse, then the dense
+  /// refinement; sets r's transform, confidences and status.
+  void refine(RegistrationResult& r, const CloudFeatures& src, const CloudFeatures& tgt, double& fine_ms,
+              double& dense_ms) const {
+    using clock = std::chrono::steady_clock;
+    auto t = clock::now();
+    r.T_target_source = r.T_coarse;
     if (!options.only_coarse) {
       const auto& h = model_->hyper();
       const DdimScheduler scheduler(h.training_steps, noise_schedule_from_string(h.noise_schedule));
@@ -333,35 +371,42 @@ class Pipeline {
         if (level.degenerate) {
           r.status = Status::degenerate;
           r.message = level.message;
-          r.stage_times.push_back({"fine", detail::elapsed_ms(t)});
-          return finish(r, start);
+          fine_ms += detail::elapsed_ms(t);
+          return;
         }
       }
     }
-    r.stage_times.push_back({"fine", detail::elapsed_ms(t)});
+    fine_ms += detail::elapsed_ms(t);
 
     // Dense refinement on the preprocessed clouds (default preset only).
     t = clock::now();
     if (options.dense_refinement) {
-      const Points3f target_normals = estimate_normals(*tgt.dense_tree, descriptor.normals);
+      const Points3f target_normals = estimate_normals(*tgt.dense_tree, options.dense_normals);
       const PointToPlaneIcpResult icp = dense_refiner.refine(src.dense, *tgt.dense_tree, target_normals, r.T_target_source);
+      dense_ms += detail::elapsed_ms(t);
       r.T_target_source = icp.T_target_source;
       r.inlier_ratio = icp.inlier_ratio;
-      r.stage_times.push_back({"dense_refine", detail::elapsed_ms(t)});
+      r.structure_ratio = icp.structure_ratio;
       if (icp.degenerate) {
         r.status = Status::degenerate;
         r.message = "the dense refinement is unconstrained in some direction (smallest information eigenvalue " +
                     std::to_string(icp.min_information_eigenvalue) + ")";
-        return finish(r, start);
+        return;
       }
       if (icp.inlier_ratio < options.min_inlier_ratio) {
         r.status = Status::low_confidence;
         r.message = "only " + std::to_string(icp.inlier_ratio * 100.0) + "% of the source points found a target surface";
-        return finish(r, start);
+        return;
+      }
+      if (icp.structure_ratio < options.min_structure_ratio) {
+        r.status = Status::low_confidence;
+        r.message = "only " + std::to_string(icp.structure_ratio * 100.0) +
+                    "% of the source points found a target surface off the ground";
+        return;
       }
     }
     r.status = Status::ok;
-    return finish(r, start);
+    r.message.clear();
   }
 
   static int count(const std::vector<bool>& mask) {
@@ -400,6 +445,7 @@ class Pipeline {
       throw invalid_argument("Pipeline: K and S must be >= 0 (0 = the model's)");
     }
     if (options.gmm_components < 1) throw invalid_argument("Pipeline: J must be >= 1");
+    if (options.coarse_hypotheses < 1) throw invalid_argument("Pipeline: coarse_hypotheses must be >= 1");
     if (!(options.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: recentre_beyond_m must be >= 0");
   }
 

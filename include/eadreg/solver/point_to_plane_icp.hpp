@@ -25,6 +25,9 @@ struct PointToPlaneIcpOptions {
   /// Smallest eigenvalue of the normalised 6x6 information matrix below which
   /// the problem is called degenerate (a plane, a tunnel).
   double degeneracy_eigenvalue = 1e-3;
+  /// Target normals with |n_z| below this count as structure (walls, poles,
+  /// cars) in `structure_ratio`.
+  double structure_max_normal_z = 0.7;
 };
 
 struct PointToPlaneIcpResult {
@@ -32,6 +35,10 @@ struct PointToPlaneIcpResult {
   int iterations = 0;
   int correspondences = 0;  ///< at the last iteration
   double inlier_ratio = 0.0;  ///< correspondences / source points
+  /// Correspondences on structure (target normal not near vertical) / source
+  /// points. Ground points find a plane at any horizontal offset, so only
+  /// these support the horizontal part of the answer.
+  double structure_ratio = 0.0;
   double rmse = 0.0;          ///< point-to-plane, over correspondences, metres
   double min_information_eigenvalue = 0.0;  ///< of the normalised information matrix
   bool degenerate = false;
@@ -71,7 +78,7 @@ class PointToPlaneIcp {
       Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
       const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
       const Eigen::Vector3d t = T.topRightCorner<3, 1>();
-      int count = 0;
+      int count = 0, structure = 0;
       double squared_sum = 0.0;
       const float gate2 = static_cast<float>(gate * gate);
       for (Eigen::Index i = 0; i < source_d.cols(); ++i) {
@@ -90,10 +97,12 @@ class PointToPlaneIcp {
         g.noalias() += w * J * r;
         squared_sum += r * r;
         ++count;
+        if (std::abs(n.z()) < options.structure_max_normal_z) ++structure;
       }
       result.iterations = it + 1;
       result.correspondences = count;
       result.inlier_ratio = static_cast<double>(count) / static_cast<double>(source_d.cols());
+      result.structure_ratio = static_cast<double>(structure) / static_cast<double>(source_d.cols());
       result.rmse = count > 0 ? std::sqrt(squared_sum / count) : 0.0;
       if (count < 6) {
         result.degenerate = true;

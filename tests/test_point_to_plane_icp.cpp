@@ -1,0 +1,54 @@
+// Dense point-to-plane refinement (solver/point_to_plane_icp.hpp).
+#include <catch2/catch.hpp>
+
+#include "eadreg/features/normals.hpp"
+#include "eadreg/search/kdtree.hpp"
+#include "eadreg/solver/point_to_plane_icp.hpp"
+
+using namespace eadreg;
+
+namespace {
+
+/// A 40 x 40 m ground grid at z = 0 and two walls (x = 20, y = 20), 0.5 m spacing.
+Points3f ground_and_walls(Eigen::Index* wall_points) {
+  std::vector<Eigen::Vector3f> p;
+  for (float x = -20.0f; x < 20.0f; x += 0.5f)
+    for (float y = -20.0f; y < 20.0f; y += 0.5f) p.emplace_back(x, y, 0.0f);
+  const auto ground = static_cast<Eigen::Index>(p.size());
+  for (float s = -20.0f; s < 20.0f; s += 0.5f)
+    for (float z = 0.5f; z < 6.0f; z += 0.5f) {
+      p.emplace_back(20.0f, s, z);
+      p.emplace_back(s, 20.0f, z);
+    }
+  *wall_points = static_cast<Eigen::Index>(p.size()) - ground;
+  Points3f out(3, static_cast<Eigen::Index>(p.size()));
+  for (std::size_t i = 0; i < p.size(); ++i) out.col(static_cast<Eigen::Index>(i)) = p[i];
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("PointToPlaneIcp: structure_ratio counts only off-ground support", "[icp]") {
+  Eigen::Index walls = 0;
+  const Points3f target = ground_and_walls(&walls);
+  const KdTree3f tree(target);
+  const Points3f normals = estimate_normals(tree, NormalOptions{Neighbourhood{1.2f, 16}, Eigen::Vector3f(0, 0, 2)});
+  const double wall_share = static_cast<double>(walls) / static_cast<double>(target.cols());
+  const PointToPlaneIcp icp;
+
+  SECTION("aligned: every point is an inlier, the walls are the structure") {
+    Transform T_small = Transform::Identity();
+    T_small.topRightCorner<3, 1>() = Eigen::Vector3d(0.2, -0.1, 0.05);
+    const PointToPlaneIcpResult r = icp.refine(target, tree, normals, T_small);
+    CHECK(r.T_target_source.topRightCorner<3, 1>().norm() < 0.02);
+    CHECK(r.inlier_ratio > 0.95);
+    CHECK(r.structure_ratio == Approx(wall_share).margin(0.03));
+  }
+  SECTION("shifted 8 m: the ground still lies on the plane, the walls do not") {
+    Transform T_wrong = Transform::Identity();
+    T_wrong.topRightCorner<3, 1>() = Eigen::Vector3d(-8.0, -8.0, 0.0);
+    const PointToPlaneIcpResult r = icp.refine(target, tree, normals, T_wrong);
+    CHECK(r.inlier_ratio > 0.4);
+    CHECK(r.structure_ratio < 0.05);
+  }
+}
