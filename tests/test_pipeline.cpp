@@ -111,6 +111,14 @@ TEST_CASE("pipeline input checks", "[pipeline]") {
   bad.coarse_hypotheses = 0;
   CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}),
                     Catch::Contains("coarse_hypotheses"));
+  bad = eadreg::presets::kitti();
+  bad.retry_coarse_k = -1;
+  CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}),
+                    Catch::Contains("retry_coarse_k"));
+  bad = eadreg::presets::kitti();
+  bad.support_gate_m = 0.0;
+  CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}),
+                    Catch::Contains("support_gate_m"));
   // A model trained on other descriptors cannot drive this pipeline.
   CHECK_THROWS_WITH(eadreg::Pipeline<>(eadreg::Model::from_weights(eadreg_test::fixture_weights(16))),
                     Catch::Contains("16-d"));

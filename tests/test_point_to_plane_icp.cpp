@@ -52,3 +52,47 @@ TEST_CASE("PointToPlaneIcp: structure_ratio counts only off-ground support", "[i
     CHECK(r.structure_ratio < 0.05);
   }
 }
+
+namespace {
+
+/// A straight street along x: ground, facades at y = +-8 m, and boxes every
+/// 10 m along the kerb whose x-facing sides are the only surfaces that fix x.
+Points3f street() {
+  std::vector<Eigen::Vector3f> p;
+  for (float x = -30.0f; x < 30.0f; x += 0.4f) {
+    for (float y = -8.0f; y <= 8.0f; y += 0.4f) p.emplace_back(x, y, 0.0f);
+    for (float z = 0.4f; z < 8.0f; z += 0.4f) {
+      p.emplace_back(x, -8.0f, z);
+      p.emplace_back(x, 8.0f, z);
+    }
+  }
+  for (float x0 = -25.0f; x0 < 30.0f; x0 += 10.0f)
+    for (float y = 5.0f; y <= 6.0f; y += 0.2f)
+      for (float z = 0.6f; z <= 2.0f; z += 0.2f) {
+        p.emplace_back(x0, y, z);
+        p.emplace_back(x0 + 1.0f, y, z);
+      }
+  Points3f out(3, static_cast<Eigen::Index>(p.size()));
+  for (std::size_t i = 0; i < p.size(); ++i) out.col(static_cast<Eigen::Index>(i)) = p[i];
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("weak_direction_support: a shift along a straight street keeps its walls but not its kerb boxes", "[icp]") {
+  const Points3f target = street();
+  const KdTree3f tree(target);
+  const Points3f normals = estimate_normals(tree, NormalOptions{Neighbourhood{1.0f, 16}, Eigen::Vector3f(0, 0, 2)});
+  const Transform aligned = Transform::Identity();
+  Transform along_street = Transform::Identity();
+  along_street(0, 3) = 5.0;  // half the box spacing
+
+  CHECK(weak_direction_support(target, aligned, target, normals, 0.3) > 0.9);
+  CHECK(weak_direction_support(target, along_street, target, normals, 0.3) < 0.2);
+  // The structure ratio cannot tell the two apart: the facades match either way.
+  PointToPlaneIcpOptions one_step;
+  one_step.max_iterations = 1;
+  const PointToPlaneIcpResult shifted = PointToPlaneIcp(one_step).refine(target, tree, normals, along_street);
+  CHECK(shifted.structure_ratio > 0.4);
+  CHECK_THROWS_AS(weak_direction_support(target, aligned, target, normals.leftCols(10), 0.3), invalid_argument);
+}

@@ -19,7 +19,10 @@ cmake -S . -B "$work/build" -DCMAKE_BUILD_TYPE=Release -DEADREG_BUILD_TESTS=OFF 
 cmake --build "$work/build" --target eadreg_cli eadreg-sim -j "$(nproc)"
 cli="$work/build/tools/cli/eadreg"
 sim="$work/build/tools/sim/eadreg-sim"
-dump=(--levels 1024,512,1024 --radius 2.0)
+# --no-ground-mask: the shipped model was trained on BGMM masks alone; the
+# pipeline's ground mask (features/ground.hpp) came later and is applied at
+# inference only. Retraining on ground-masked dumps was not measured.
+dump=(--levels 1024,512,1024 --radius 2.0 --no-ground-mask)
 
 # Simulated sequences: seeds 31xx for training, 41xx for validation (never reused).
 if [ ! -f "$work/sim.done" ]; then

@@ -35,7 +35,8 @@ const char* kUsage =
     "              [--radius R] [--bgmm-distance mean|bhattacharyya] [--no-ground-mask] [--ground-band M]\n"
     "pipeline options: --preset kitti|paper --K n --fine-K n --steps S --clusters J --levels 256,512,1024\n"
     "                  --radius R (FPFH, m) --only-coarse --no-gmm --no-ground-mask --ground-band M\n"
-    "                  --hypotheses N (coarse answers tried) --seed S\n"
+    "                  --hypotheses N (coarse answers tried) --icp-normal-radius R --icp-normal-neighbours N\n"
+    "                  --min-consistent N --retry-K n (0: no retry) --seed S\n"
     "  eadreg view SRC TGT --out FILE.png|svg [--T F] [--gt F] [--weights F] [--correspondences N]\n"
     "              [--correct-within M] [pipeline options]   (T files: 12 or 16 numbers, row-major)\n"
     "scans: KITTI .bin, .ply or .pcd\n";
@@ -58,7 +59,7 @@ void write_result_json(eadreg::cli::JsonWriter& j, const eadreg::RegistrationRes
   j.end_array();
   j.field("coarse_confidence", r.coarse_confidence).field("fine_confidence", r.fine_confidence);
   j.field("inlier_ratio", r.inlier_ratio).field("structure_ratio", r.structure_ratio);
-  j.field("coarse_hypothesis", r.coarse_hypothesis).field("total_ms", r.total_ms);
+  j.field("coarse_k", r.coarse_k).field("coarse_hypothesis", r.coarse_hypothesis).field("total_ms", r.total_ms);
   j.key("stage_ms").begin_object();
   for (const auto& s : r.stage_times) j.field(s.stage, s.ms);
   j.end_object().end_object();
@@ -79,8 +80,8 @@ int cmd_register(const std::vector<std::string>& argv) {
     std::printf("status: %s%s%s\n", eadreg::to_string(r.status), r.message.empty() ? "" : " - ", r.message.c_str());
     std::printf("T_target_source:\n");
     print_transform(r.T_target_source);
-    std::printf("confidence: coarse %.3f, fine %.3f; inlier ratio %.3f, off the ground %.3f (coarse answer %d)\n",
-                r.coarse_confidence, r.fine_confidence, r.inlier_ratio, r.structure_ratio, r.coarse_hypothesis);
+    std::printf("confidence: coarse %.3f, fine %.3f; inlier ratio %.3f, off the ground %.3f (coarse K %d, answer %d)\n",
+                r.coarse_confidence, r.fine_confidence, r.inlier_ratio, r.structure_ratio, r.coarse_k, r.coarse_hypothesis);
     std::printf("time: %.1f ms (", r.total_ms);
     for (std::size_t i = 0; i < r.stage_times.size(); ++i)
       std::printf("%s%s %.1f", i ? ", " : "", r.stage_times[i].stage.c_str(), r.stage_times[i].ms);
@@ -143,8 +144,10 @@ int cmd_eval(const std::vector<std::string>& argv) {
     for (std::size_t i = 0; i < jobs.size(); ++i) {
       j.begin_object().field("src", jobs[i].source).field("dst", jobs[i].target);
       j.field("rte_m", metrics[i].rte_m).field("rre_deg", metrics[i].rre_deg).field("ms", metrics[i].time_ms);
-      j.field("status", eadreg::to_string(results[i].status)).field("coarse_hypothesis", results[i].coarse_hypothesis);
+      j.field("status", eadreg::to_string(results[i].status)).field("coarse_k", results[i].coarse_k);
+      j.field("coarse_hypothesis", results[i].coarse_hypothesis);
       j.field("inlier_ratio", results[i].inlier_ratio).field("structure_ratio", results[i].structure_ratio);
+      j.field("weak_direction_support", results[i].weak_direction_support);
       j.field("success", metrics[i].success).end_object();
     }
     j.end_array().end_object();

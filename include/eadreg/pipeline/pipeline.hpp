@@ -49,10 +49,12 @@ struct PipelineOptions {
   GroundMaskOptions ground{};
   bool use_consistency = true;   ///< pairwise-consistency gate before eq. 9 (not in the paper)
   bool dense_refinement = true;  ///< point-to-plane ICP after the fine stage (not in the paper)
-  /// Target normals for the dense refinement: the 32 nearest within 3 m. Dense
-  /// scans find their 32 within ~1 m (no change); on sparse VLP-16 rings a 1 m
-  /// radius sees one ring, and the rotation error grew to ~0.3-0.5 degrees.
-  NormalOptions dense_normals{Neighbourhood{3.0f, 32}};
+  /// Target normals for the dense refinement: the 48 nearest within 3 m.
+  /// Dense scans find them within ~1 m; on sparse VLP-16 rings fewer (or
+  /// closer) neighbours lie mostly on one ring, the ground normals tilt, and
+  /// roll and pitch erred by 0.3-0.5 degrees (32 within 3 m: 0.30, 48: 0.07 on
+  /// the simulated validation VLP-16 sequence; KITTI unchanged).
+  NormalOptions dense_normals{Neighbourhood{3.0f, 48}};
   std::uint64_t seed = 0;    ///< subsets and the DDIM noise
   int threads = 1;           ///< the two clouds are processed in parallel when > 1 and OpenMP is on
   std::size_t min_points = 100;       ///< distinct points after the voxel grid, per cloud
@@ -64,11 +66,26 @@ struct PipelineOptions {
   /// answers <= 0.055 on every simulated sensor, right ones >= 0.068, KITTI >= 0.33.
   double min_inlier_ratio = 0.1;
   double min_structure_ratio = 0.06;
-  int min_consistent = 6;             ///< correspondences agreeing with the coarse answer
+  /// Of weak_direction_support() (solver/point_to_plane_icp.hpp) within
+  /// support_gate_m. On a second simulated VLP-32C street, answers 1.3-9 m
+  /// off along the street kept structure ratios of 0.12-0.39 and measured
+  /// <= 0.12 here; right answers measure >= 0.19 on every sensor, >= 0.46 on KITTI.
+  double min_weak_direction_support = 0.15;
+  double support_gate_m = 0.3;
+  /// Correspondences agreeing with a coarse answer. 4, the fewest a clique
+  /// may have: the final check decides, and rejected every wrong answer that
+  /// 4 or 5 let through on the simulated validation set (OS1-128 parking
+  /// recall 95% -> 97.5%; 6 before).
+  int min_consistent = 4;
   /// Coarse answers (consistency cliques, best first) tried in turn while the
   /// final check fails. On simulated OS1-128 parking rows and VLP-16 rings the
   /// largest clique can be a repetitive structure; the true motion comes next.
   int coarse_hypotheses = 3;
+  /// When no coarse answer passes the final check with the model's K, the
+  /// coarse stage runs once more with this many candidates per superpoint
+  /// (0 or <= K: never). It rescued the two simulated OS1-128 parking pairs
+  /// that K = 8 left with fewer than 4 consistent matches.
+  int retry_coarse_k = 16;
   DegeneracyOptions degeneracy{};     ///< shape and normal tests on each preprocessed cloud
   /// When the target's centroid is farther than this from the origin (m),
   /// both clouds are shifted by it in double before the float stages (UTM
@@ -289,7 +306,6 @@ class Pipeline {
     r.target_filtered = static_cast<int>(target_mask.size()) - r.target_kept;
     r.stage_times.push_back({"gmm_filter", detail::elapsed_ms(t)});
 
-    t = clock::now();
     const int coarse_k = options.coarse_k > 0 ? options.coarse_k : model_->hyper().coarse_k;
     if (r.source_kept < 3 || r.target_kept < coarse_k) {
       r.status = Status::too_few_points;
@@ -297,6 +313,39 @@ class Pipeline {
                   std::to_string(r.target_kept) + " target superpoints";
       return finish(r, start);
     }
+    // The coarse stage with the model's K; when no answer passes the final
+    // check, once more with retry_coarse_k candidates per superpoint.
+    std::vector<int> ks{coarse_k};
+    if (options.use_consistency && options.retry_coarse_k > coarse_k && r.target_kept >= options.retry_coarse_k) {
+      ks.push_back(options.retry_coarse_k);
+    }
+    double coarse_ms = 0.0, fine_ms = 0.0, dense_ms = 0.0;
+    RegistrationResult best;
+    for (std::size_t pass = 0; pass < ks.size(); ++pass) {
+      RegistrationResult attempt =
+          match_and_refine(r, src, tgt, source_mask, target_mask, ks[pass], coarse_ms, fine_ms, dense_ms);
+      if (pass == 0 || attempt.ok() || (!best.ok() && attempt.structure_ratio > best.structure_ratio)) {
+        best = std::move(attempt);
+      }
+      if (best.ok()) break;
+    }
+    best.stage_times.push_back({"coarse", coarse_ms});
+    best.stage_times.push_back({"fine", fine_ms});
+    if (options.dense_refinement) best.stage_times.push_back({"dense_refine", dense_ms});
+    return finish(best, start);
+  }
+
+  /// Coarse stage with K candidates (eq. 3-9), then the fine and dense stages
+  /// from each coarse answer in turn until one passes the final check;
+  /// otherwise the best supported one is returned.
+  RegistrationResult match_and_refine(const RegistrationResult& base, const CloudFeatures& src, const CloudFeatures& tgt,
+                                      const std::vector<bool>& source_mask, const std::vector<bool>& target_mask,
+                                      int coarse_k, double& coarse_ms, double& fine_ms, double& dense_ms) const {
+    const auto t = std::chrono::steady_clock::now();
+    const LevelFeatures& sc = src.levels.front();
+    const LevelFeatures& tc = tgt.levels.front();
+    RegistrationResult r = base;
+    r.coarse_k = coarse_k;
     const CoarsePrediction coarse = predictor.predict(sc.ref(), tc.ref(), source_mask, target_mask,
                                                       static_cast<std::size_t>(coarse_k), model_->coarse());
     r.coarse_confidence = coarse.net.confidence.mean();
@@ -309,10 +358,10 @@ class Pipeline {
       }
       if (coarse_answers.empty()) {
         r.status = Status::low_confidence;
-        r.message = "only " + std::to_string(found.empty() ? 0 : found.front().inliers) +
-                    " coarse correspondences agree with each other";
-        r.stage_times.push_back({"coarse", detail::elapsed_ms(t)});
-        return finish(r, start);
+        r.message = "no coarse answer is supported by " + std::to_string(options.min_consistent) +
+                    " mutually consistent correspondences";
+        coarse_ms += detail::elapsed_ms(t);
+        return r;
       }
     } else {
       const WeightedKabschResult solved = weighted_kabsch(coarse.source_points, coarse.fused_points,
@@ -320,16 +369,13 @@ class Pipeline {
       if (!solved.ok()) {
         r.status = Status::degenerate;
         r.message = std::string("coarse solver: ") + to_string(solved.status);
-        r.stage_times.push_back({"coarse", detail::elapsed_ms(t)});
-        return finish(r, start);
+        coarse_ms += detail::elapsed_ms(t);
+        return r;
       }
       coarse_answers.push_back(solved.T_target_source);
     }
-    r.stage_times.push_back({"coarse", detail::elapsed_ms(t)});
+    coarse_ms += detail::elapsed_ms(t);
 
-    // Fine and dense stages from each coarse answer in turn, until one passes
-    // the final check; otherwise the best supported one is reported.
-    double fine_ms = 0.0, dense_ms = 0.0;
     RegistrationResult best;
     for (std::size_t h = 0; h < coarse_answers.size(); ++h) {
       RegistrationResult trial = r;
@@ -339,9 +385,7 @@ class Pipeline {
       if (h == 0 || trial.ok() || (!best.ok() && trial.structure_ratio > best.structure_ratio)) best = std::move(trial);
       if (best.ok()) break;
     }
-    best.stage_times.push_back({"fine", fine_ms});
-    if (options.dense_refinement) best.stage_times.push_back({"dense_refine", dense_ms});
-    return finish(best, start);
+    return best;
   }
 
   /// Algorithm 1 on each fine level from r.T_coarse, then the dense
@@ -387,6 +431,8 @@ class Pipeline {
       r.T_target_source = icp.T_target_source;
       r.inlier_ratio = icp.inlier_ratio;
       r.structure_ratio = icp.structure_ratio;
+      r.weak_direction_support = weak_direction_support(src.dense, icp.T_target_source, tgt.dense, target_normals,
+                                                        options.support_gate_m);
       if (icp.degenerate) {
         r.status = Status::degenerate;
         r.message = "the dense refinement is unconstrained in some direction (smallest information eigenvalue " +
@@ -402,6 +448,12 @@ class Pipeline {
         r.status = Status::low_confidence;
         r.message = "only " + std::to_string(icp.structure_ratio * 100.0) +
                     "% of the source points found a target surface off the ground";
+        return;
+      }
+      if (r.weak_direction_support < options.min_weak_direction_support) {
+        r.status = Status::low_confidence;
+        r.message = "only " + std::to_string(r.weak_direction_support * 100.0) +
+                    "% support along the least constrained horizontal direction (a straight street?)";
         return;
       }
     }
@@ -446,6 +498,8 @@ class Pipeline {
     }
     if (options.gmm_components < 1) throw invalid_argument("Pipeline: J must be >= 1");
     if (options.coarse_hypotheses < 1) throw invalid_argument("Pipeline: coarse_hypotheses must be >= 1");
+    if (options.retry_coarse_k < 0) throw invalid_argument("Pipeline: retry_coarse_k must be >= 0");
+    if (!(options.support_gate_m > 0.0)) throw invalid_argument("Pipeline: support_gate_m must be > 0");
     if (!(options.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: recentre_beyond_m must be >= 0");
   }
 
