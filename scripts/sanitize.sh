@@ -57,8 +57,9 @@ step_asan() {
 step_tsan() {
   local build="$root/build/tsan"
   mkdir -p "$build"
+  # EADREG_SOURCE_DIR: the robustness tests load the shipped model, as in tests/CMakeLists.txt.
   local flags=(-std=c++17 -O1 -g1 -fno-omit-frame-pointer -fsanitize=thread -Wall -Wextra -Wpedantic
-               -I"$root/include" $eigen_inc)
+               -I"$root/include" $eigen_inc -DEADREG_SOURCE_DIR=\"$root\")
   # Catch2's main never changes: compile it once, beside the test file.
   local main_pid=""
   if [ ! -f "$build/test_main.o" ]; then
