@@ -9,6 +9,12 @@ using namespace eadreg;
 
 namespace {
 
+Points3f to_points(const std::vector<Eigen::Vector3f>& p) {
+  Points3f out(3, static_cast<Eigen::Index>(p.size()));
+  for (std::size_t i = 0; i < p.size(); ++i) out.col(static_cast<Eigen::Index>(i)) = p[i];
+  return out;
+}
+
 /// A 40 x 40 m ground grid at z = 0 and two walls (x = 20, y = 20), 0.5 m spacing.
 Points3f ground_and_walls(Eigen::Index* wall_points) {
   std::vector<Eigen::Vector3f> p;
@@ -21,9 +27,7 @@ Points3f ground_and_walls(Eigen::Index* wall_points) {
       p.emplace_back(s, 20.0f, z);
     }
   *wall_points = static_cast<Eigen::Index>(p.size()) - ground;
-  Points3f out(3, static_cast<Eigen::Index>(p.size()));
-  for (std::size_t i = 0; i < p.size(); ++i) out.col(static_cast<Eigen::Index>(i)) = p[i];
-  return out;
+  return to_points(p);
 }
 
 }  // namespace
@@ -72,9 +76,7 @@ Points3f street() {
         p.emplace_back(x0, y, z);
         p.emplace_back(x0 + 1.0f, y, z);
       }
-  Points3f out(3, static_cast<Eigen::Index>(p.size()));
-  for (std::size_t i = 0; i < p.size(); ++i) out.col(static_cast<Eigen::Index>(i)) = p[i];
-  return out;
+  return to_points(p);
 }
 
 }  // namespace

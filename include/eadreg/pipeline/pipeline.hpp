@@ -324,9 +324,7 @@ class Pipeline {
     for (std::size_t pass = 0; pass < ks.size(); ++pass) {
       RegistrationResult attempt =
           match_and_refine(r, src, tgt, source_mask, target_mask, ks[pass], coarse_ms, fine_ms, dense_ms);
-      if (pass == 0 || attempt.ok() || (!best.ok() && attempt.structure_ratio > best.structure_ratio)) {
-        best = std::move(attempt);
-      }
+      if (pass == 0 || better(attempt, best)) best = std::move(attempt);
       if (best.ok()) break;
     }
     best.stage_times.push_back({"coarse", coarse_ms});
@@ -382,7 +380,7 @@ class Pipeline {
       trial.T_coarse = coarse_answers[h];
       trial.coarse_hypothesis = static_cast<int>(h);
       refine(trial, src, tgt, fine_ms, dense_ms);
-      if (h == 0 || trial.ok() || (!best.ok() && trial.structure_ratio > best.structure_ratio)) best = std::move(trial);
+      if (h == 0 || better(trial, best)) best = std::move(trial);
       if (best.ok()) break;
     }
     return best;
@@ -459,6 +457,12 @@ class Pipeline {
     }
     r.status = Status::ok;
     r.message.clear();
+  }
+
+  /// Whether `candidate` replaces `incumbent`: an ok answer always does; of
+  /// two failed ones, the one with more support off the ground.
+  static bool better(const RegistrationResult& candidate, const RegistrationResult& incumbent) {
+    return candidate.ok() || (!incumbent.ok() && candidate.structure_ratio > incumbent.structure_ratio);
   }
 
   static int count(const std::vector<bool>& mask) {
