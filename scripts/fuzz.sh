@@ -41,22 +41,46 @@ for t in "${targets[@]}"; do
   "$cxx" "${flags[@]}" "fuzz/fuzz_$t.cpp" -o "$out/bin/fuzz_$t"
 done
 
-status=0
-for t in "${targets[@]}"; do
-  work="$out/work/$t"  # new inputs go here, never into the committed seeds
+# The targets run nproc at a time (each libFuzzer process is single-threaded).
+# Runs in a background subshell; exec makes its pid the fuzzer's, so kill reaches it.
+run_target() {
+  local t="$1" work="$out/work/$1"  # new inputs go to work, never into the committed seeds
   mkdir -p "$work"
-  seeds="fuzz/corpus/$t"
+  local seeds="fuzz/corpus/$t"
   [ -d "$seeds" ] || seeds=""
-  echo "== run fuzz_$t for ${seconds}s"
-  if ! "$out/bin/fuzz_$t" -max_total_time="$seconds" -max_len="${max_len[$t]:-4096}" -timeout=10 \
-       -rss_limit_mb=2048 -malloc_limit_mb=256 -print_final_stats=1 \
-       -artifact_prefix="$out/artifacts/$t-" "$work" $seeds > "$out/fuzz_$t.log" 2>&1; then
+  exec "$out/bin/fuzz_$t" -max_total_time="$seconds" -max_len="${max_len[$t]:-4096}" -timeout=10 \
+    -rss_limit_mb=2048 -malloc_limit_mb=256 -print_final_stats=1 \
+    -artifact_prefix="$out/artifacts/$t-" "$work" $seeds > "$out/fuzz_$t.log" 2>&1
+}
+report() {
+  echo "== fuzz_$1: $(grep -E "stat::number_of_executed_units|stat::peak_rss_mb" "$out/fuzz_$1.log" | tr '\n' ' ')"
+}
+parallel="${EADREG_FUZZ_JOBS:-$(nproc)}"
+declare -A running=()  # pid -> target
+status=0
+next=0
+while [ "$next" -lt "${#targets[@]}" ] || [ "${#running[@]}" -gt 0 ]; do
+  while [ "$status" -eq 0 ] && [ "$next" -lt "${#targets[@]}" ] && [ "${#running[@]}" -lt "$parallel" ]; do
+    t="${targets[$next]}"
+    next=$((next + 1))
+    echo "== run fuzz_$t for ${seconds}s"
+    run_target "$t" &
+    running[$!]="$t"
+  done
+  [ "${#running[@]}" -gt 0 ] || break
+  rc=0
+  wait -n -p done_pid "${!running[@]}" || rc=$?
+  t="${running[$done_pid]}"
+  unset "running[$done_pid]"
+  if [ "$rc" -ne 0 ]; then
     echo "fuzz.sh: fuzz_$t FAILED; log: $out/fuzz_$t.log" >&2
     tail -n 40 "$out/fuzz_$t.log" >&2
     status=1
+    # The first failure stops the run.
+    for pid in "${!running[@]}"; do kill "$pid" 2>/dev/null || true; done
+    wait || true
     break
   fi
-  grep -E "stat::number_of_executed_units|stat::peak_rss_mb" "$out/fuzz_$t.log" | tr '\n' ' '
-  echo
+  report "$t"
 done
 exit "$status"
