@@ -112,6 +112,14 @@ TEST_CASE("pipeline input checks", "[pipeline]") {
   CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}),
                     Catch::Contains("coarse_hypotheses"));
   bad = eadreg::presets::kitti();
+  bad.coarse_cliques = 0;
+  CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}),
+                    Catch::Contains("coarse_cliques"));
+  bad = eadreg::presets::kitti();
+  bad.coarse_support_gate_m = 0.0;
+  CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}),
+                    Catch::Contains("coarse_support_gate_m"));
+  bad = eadreg::presets::kitti();
   bad.retry_coarse_k = -1;
   CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}),
                     Catch::Contains("retry_coarse_k"));

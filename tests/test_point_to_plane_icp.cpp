@@ -1,9 +1,11 @@
-// Dense point-to-plane refinement (solver/point_to_plane_icp.hpp).
+// Dense point-to-plane refinement (solver/point_to_plane_icp.hpp) and the
+// support measures of an answer (solver/support.hpp).
 #include <catch2/catch.hpp>
 
 #include "eadreg/features/normals.hpp"
 #include "eadreg/search/kdtree.hpp"
 #include "eadreg/solver/point_to_plane_icp.hpp"
+#include "eadreg/solver/support.hpp"
 
 using namespace eadreg;
 
@@ -97,4 +99,32 @@ TEST_CASE("weak_direction_support: a shift along a straight street keeps its wal
   const PointToPlaneIcpResult shifted = PointToPlaneIcp(one_step).refine(target, tree, normals, along_street);
   CHECK(shifted.structure_ratio > 0.4);
   CHECK_THROWS_AS(weak_direction_support(target, aligned, target, normals.leftCols(10), 0.3), invalid_argument);
+}
+
+TEST_CASE("answer_support: ranks the right coarse answer above one off along the street or with only its ground",
+          "[icp]") {
+  const Points3f target = street();
+  const KdTree3f tree(target);
+  const Points3f normals = estimate_normals(tree, NormalOptions{Neighbourhood{1.0f, 16}, Eigen::Vector3f(0, 0, 2)});
+  const Eigen::Vector2d along_x = least_constrained_direction(normals);
+  CHECK(std::abs(along_x.x()) > 0.99);
+
+  const auto shifted = [](double x, double y) {
+    Transform T = Transform::Identity();
+    T.topRightCorner<3, 1>() = Eigen::Vector3d(x, y, 0.1);
+    return T;
+  };
+  const AnswerSupport right = answer_support(target, shifted(0.4, -0.3), tree, normals, along_x, 1.0);
+  const AnswerSupport along_street = answer_support(target, shifted(5.0, 0.0), tree, normals, along_x, 1.0);
+  const AnswerSupport across = answer_support(target, shifted(0.0, 4.0), tree, normals, along_x, 1.0);
+  CHECK(right.structure > 0.3);
+  CHECK(right.weak_direction > 0.01);
+  // Off along the street: the facades still match, the kerb boxes' ends do not.
+  CHECK(along_street.structure > 0.3);
+  CHECK(along_street.weak_direction < 0.5 * right.weak_direction);
+  // Across the street: only the ground lies on the ground.
+  CHECK(across.structure < 0.1);
+  CHECK(answer_support(target, shifted(0.4, -0.3), tree, normals, along_x, 0.01).structure < 0.05);  // the gate applies
+  CHECK(answer_support(Points3f(3, 0), shifted(0, 0), tree, normals, along_x, 1.0).structure == 0.0);
+  CHECK_THROWS_AS(answer_support(target, shifted(0, 0), tree, normals.leftCols(10), along_x, 1.0), invalid_argument);
 }

@@ -20,7 +20,7 @@ namespace eadreg::cli {
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "hypotheses", "icp-normal-radius", "icp-normal-neighbours", "min-consistent", "retry-K"};
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "min-consistent", "retry-K"};
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
@@ -84,7 +84,9 @@ inline PipelineOptions pipeline_options(const Args& args) {
   o.use_gmm = !args.flag("no-gmm");
   if (args.flag("no-ground-mask")) o.mask_ground = false;
   if (args.has("ground-band")) o.ground.band_m = static_cast<float>(args.real("ground-band", 1.5, 0.0, 100.0));
+  if (args.has("cliques")) o.coarse_cliques = static_cast<int>(args.integer("cliques", 12, 1, 64));
   if (args.has("hypotheses")) o.coarse_hypotheses = static_cast<int>(args.integer("hypotheses", 3, 1, 64));
+  if (args.has("support-gate")) o.coarse_support_gate_m = args.real("support-gate", 2.0, 0.01, 100.0);
   if (args.has("retry-K")) o.retry_coarse_k = static_cast<int>(args.integer("retry-K", 16, 0, 64));
   if (args.has("min-consistent")) o.min_consistent = static_cast<int>(args.integer("min-consistent", 4, 1, 10000));
   if (args.has("icp-normal-radius")) {

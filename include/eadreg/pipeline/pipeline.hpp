@@ -8,6 +8,7 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <tuple>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -31,6 +32,7 @@
 #include "eadreg/sampling/superpoints.hpp"
 #include "eadreg/search/kdtree.hpp"
 #include "eadreg/solver/point_to_plane_icp.hpp"
+#include "eadreg/solver/support.hpp"
 #include "eadreg/solver/weighted_kabsch.hpp"
 
 namespace eadreg {
@@ -66,7 +68,7 @@ struct PipelineOptions {
   /// answers <= 0.055 on every simulated sensor, right ones >= 0.068, KITTI >= 0.33.
   double min_inlier_ratio = 0.1;
   double min_structure_ratio = 0.06;
-  /// Of weak_direction_support() (solver/point_to_plane_icp.hpp) within
+  /// Of weak_direction_support() (solver/support.hpp) within
   /// support_gate_m. On a second simulated VLP-32C street, answers 1.3-9 m
   /// off along the street kept structure ratios of 0.12-0.39 and measured
   /// <= 0.12 here; right answers measure >= 0.19 on every sensor, >= 0.46 on KITTI.
@@ -77,10 +79,17 @@ struct PipelineOptions {
   /// 4 or 5 let through on the simulated validation set (OS1-128 parking
   /// recall 95% -> 97.5%; 6 before).
   int min_consistent = 4;
-  /// Coarse answers (consistency cliques, best first) tried in turn while the
-  /// final check fails. On simulated OS1-128 parking rows and VLP-16 rings the
-  /// largest clique can be a repetitive structure; the true motion comes next.
+  /// Coarse answers: up to `coarse_cliques` consistency cliques (each next
+  /// one among the candidates earlier ones leave), ranked by answer_support()
+  /// of the fine superpoints within `coarse_support_gate_m` when the dense
+  /// refinement is on (clique order otherwise); the first `coarse_hypotheses`
+  /// are refined in turn until one passes the final check. On simulated
+  /// VLP-16 rural scans the largest cliques can be ring patterns: on the 7
+  /// pairs that 3 cliques in size order missed, the true motion was clique
+  /// 3-7 of 12, and ranked first (docs/pipeline.md).
+  int coarse_cliques = 12;
   int coarse_hypotheses = 3;
+  double coarse_support_gate_m = 2.0;
   /// When no coarse answer passes the final check with the model's K, the
   /// coarse stage runs once more with this many candidates per superpoint
   /// (0 or <= K: never). It rescued the two simulated OS1-128 parking pairs
@@ -108,6 +117,7 @@ struct CloudFeatures {
   Eigen::Index voxels = 0;
   std::vector<LevelFeatures> levels;    ///< coarse first
   std::unique_ptr<KdTree3f> dense_tree;
+  Points3f refinement_normals;          ///< the target's, for the dense refinement; set by the pipeline
   CloudDegeneracy degeneracy;           ///< when degenerate, no levels are computed
   double preprocess_ms = 0, detector_ms = 0, descriptor_ms = 0;
 };
@@ -320,6 +330,12 @@ class Pipeline {
       ks.push_back(options.retry_coarse_k);
     }
     double coarse_ms = 0.0, fine_ms = 0.0, dense_ms = 0.0;
+    if (options.dense_refinement) {
+      // Once per pair: every coarse answer tried refines against the same target.
+      t = clock::now();
+      tgt.refinement_normals = estimate_normals(*tgt.dense_tree, options.dense_normals);
+      dense_ms += detail::elapsed_ms(t);
+    }
     RegistrationResult best;
     for (std::size_t pass = 0; pass < ks.size(); ++pass) {
       RegistrationResult attempt =
@@ -350,7 +366,7 @@ class Pipeline {
     std::vector<Transform> coarse_answers;
     if (options.use_consistency) {
       const std::vector<ConsistencyResult> found =
-          consistency.hypotheses(candidate_correspondences(coarse, tc), options.coarse_hypotheses);
+          consistency.hypotheses(candidate_correspondences(coarse, tc), options.coarse_cliques);
       for (const ConsistencyResult& h : found) {
         if (h.inliers >= options.min_consistent) coarse_answers.push_back(h.T_target_source);
       }
@@ -360,6 +376,10 @@ class Pipeline {
                     " mutually consistent correspondences";
         coarse_ms += detail::elapsed_ms(t);
         return r;
+      }
+      if (options.dense_refinement) rank_by_support(coarse_answers, src.levels.back().points, tgt);
+      if (coarse_answers.size() > static_cast<std::size_t>(options.coarse_hypotheses)) {
+        coarse_answers.resize(static_cast<std::size_t>(options.coarse_hypotheses));
       }
     } else {
       const WeightedKabschResult solved = weighted_kabsch(coarse.source_points, coarse.fused_points,
@@ -423,7 +443,7 @@ class Pipeline {
     // Dense refinement on the preprocessed clouds (default preset only).
     t = clock::now();
     if (options.dense_refinement) {
-      const Points3f target_normals = estimate_normals(*tgt.dense_tree, options.dense_normals);
+      const Points3f& target_normals = tgt.refinement_normals;
       const PointToPlaneIcpResult icp = dense_refiner.refine(src.dense, *tgt.dense_tree, target_normals, r.T_target_source);
       dense_ms += detail::elapsed_ms(t);
       r.T_target_source = icp.T_target_source;
@@ -457,6 +477,27 @@ class Pipeline {
     }
     r.status = Status::ok;
     r.message.clear();
+  }
+
+  /// Orders coarse answers by the product of answer_support()'s two
+  /// fractions for the fine superpoints, highest first, then by structure
+  /// support; stable, so ties keep the clique order.
+  void rank_by_support(std::vector<Transform>& answers, const Points3f& source_superpoints,
+                       const CloudFeatures& tgt) const {
+    const Eigen::Vector2d weak = least_constrained_direction(tgt.refinement_normals);
+    std::vector<std::tuple<double, double, std::size_t>> key(answers.size());
+    for (std::size_t h = 0; h < answers.size(); ++h) {
+      const AnswerSupport s = answer_support(source_superpoints, answers[h], *tgt.dense_tree, tgt.refinement_normals,
+                                             weak, options.coarse_support_gate_m);
+      key[h] = {s.structure * s.weak_direction, s.structure, h};
+    }
+    std::stable_sort(key.begin(), key.end(), [](const auto& a, const auto& b) {
+      return std::get<0>(a) > std::get<0>(b) || (std::get<0>(a) == std::get<0>(b) && std::get<1>(a) > std::get<1>(b));
+    });
+    std::vector<Transform> ranked;
+    ranked.reserve(answers.size());
+    for (const auto& k : key) ranked.push_back(answers[std::get<2>(k)]);
+    answers = std::move(ranked);
   }
 
   /// Whether `candidate` replaces `incumbent`: an ok answer always does; of
@@ -501,7 +542,9 @@ class Pipeline {
       throw invalid_argument("Pipeline: K and S must be >= 0 (0 = the model's)");
     }
     if (options.gmm_components < 1) throw invalid_argument("Pipeline: J must be >= 1");
+    if (options.coarse_cliques < 1) throw invalid_argument("Pipeline: coarse_cliques must be >= 1");
     if (options.coarse_hypotheses < 1) throw invalid_argument("Pipeline: coarse_hypotheses must be >= 1");
+    if (!(options.coarse_support_gate_m > 0.0)) throw invalid_argument("Pipeline: coarse_support_gate_m must be > 0");
     if (options.retry_coarse_k < 0) throw invalid_argument("Pipeline: retry_coarse_k must be >= 0");
     if (!(options.support_gate_m > 0.0)) throw invalid_argument("Pipeline: support_gate_m must be > 0");
     if (!(options.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: recentre_beyond_m must be >= 0");

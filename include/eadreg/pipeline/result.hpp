@@ -42,12 +42,12 @@ struct RegistrationResult {
   Transform T_coarse = Transform::Identity();         ///< after the coarse stage (eq. 9)
   std::vector<Transform> T_fine_steps;                ///< accumulated transform after each DDIM step (eq. 15)
   int coarse_k = 0;                ///< K of the coarse candidates the result came from (PipelineOptions::retry_coarse_k)
-  int coarse_hypothesis = 0;       ///< which coarse answer, best clique first, the result started from
+  int coarse_hypothesis = 0;       ///< which coarse answer, best supported first, the result started from
 
   double coarse_confidence = 0.0;  ///< mean predicted confidence w_i of the coarse correspondences (eq. 8)
   double fine_confidence = 0.0;    ///< mean confidence of the last fine step
   double inlier_ratio = 0.0;       ///< fraction of final correspondences within the inlier distance
-  double weak_direction_support = 0.0;  ///< weak_direction_support() of the final answer (solver/point_to_plane_icp.hpp)
+  double weak_direction_support = 0.0;  ///< weak_direction_support() of the final answer (solver/support.hpp)
   double structure_ratio = 0.0;    ///< the same, counting only targets off the ground (walls, poles, cars)
 
   int source_points = 0;           ///< after preprocessing

@@ -7,7 +7,6 @@
 #include <vector>
 
 #include <Eigen/Cholesky>
-#include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 
 #include "eadreg/core/error.hpp"
@@ -138,37 +137,5 @@ class PointToPlaneIcp {
     return result;
   }
 };
-
-/// Support along the scene's least constrained horizontal direction, seen
-/// from the target: of the target points whose normal faces that direction
-/// (weight (n.d)^2), the weighted fraction with a warped source point within
-/// `gate` metres. In a straight street the facades fix everything but the
-/// shift along the street; an answer off along it keeps its walls on walls
-/// (high structure_ratio) and loses only the few surfaces facing along the
-/// street (poles, car ends, cross streets), which this counts.
-inline double weak_direction_support(const Points3f& source, const Transform& T_target_source, const Points3f& target,
-                                     const Points3f& target_normals, double gate) {
-  if (target_normals.cols() != target.cols()) {
-    throw invalid_argument("weak_direction_support: one normal per target point is needed");
-  }
-  Eigen::Matrix2d scatter = Eigen::Matrix2d::Zero();
-  for (Eigen::Index j = 0; j < target_normals.cols(); ++j) {
-    const Eigen::Vector2d n = target_normals.col(j).head<2>().cast<double>();
-    scatter += n * n.transpose();
-  }
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(scatter);
-  const Eigen::Vector2d d = eig.eigenvectors().col(0);  // smallest eigenvalue first
-  const KdTree3f warped_tree(transform_points(T_target_source, source));
-  const float gate2 = static_cast<float>(gate * gate);
-  double supported = 0.0, total = 0.0;
-  for (Eigen::Index j = 0; j < target.cols(); ++j) {
-    const double along = target_normals.col(j).head<2>().cast<double>().dot(d);
-    const double w = along * along;
-    if (w < 0.25) continue;  // normals within 60 degrees of d
-    total += w;
-    if (warped_tree.nearest(target.col(j)).second <= gate2) supported += w;
-  }
-  return total > 0.0 ? supported / total : 0.0;
-}
 
 }  // namespace eadreg
