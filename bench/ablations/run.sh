@@ -8,7 +8,8 @@
 #     "KITTI 00 eval" --pairs ../shared/data/kitti00/pairs/00_eval.txt --scans ../shared/data/kitti00/sequences/00/velodyne
 #   bash bench/ablations/run.sh build/release/tools/cli/eadreg models/eadreg.eadw "simulated val" \
 #     --kitti VAL --seq 00 --limit 20 --and --kitti VAL --seq 01 --limit 20
-# EADREG_ABLATION_ROWS=presets prints only the two preset rows.
+# EADREG_ABLATION_ROWS=presets prints only the two preset rows, =default only
+# the default preset's rows.
 set -euo pipefail
 if [ $# -lt 4 ]; then
   echo "usage: $0 EADREG MODEL LABEL EVAL-ARGS... [--and EVAL-ARGS...]..." >&2
@@ -61,9 +62,11 @@ echo "### $label"
 echo
 echo "| setting | pairs | RTE (m) | RRE (°) | recall | wrong, reported ok | time (ms, median) |"
 echo "| --- | --- | --- | --- | --- | --- | --- |"
+rows="${EADREG_ABLATION_ROWS:-all}"
+case "$rows" in all|presets|default) ;; *) echo "$0: EADREG_ABLATION_ROWS must be all, presets or default" >&2; exit 2 ;; esac
 row "default (kitti preset)"
-row "paper preset" --preset paper
-[ "${EADREG_ABLATION_ROWS:-all}" = presets ] && exit 0
+[ "$rows" = default ] || row "paper preset" --preset paper
+[ "$rows" = presets ] && exit 0
 row "default, only coarse (+ dense refinement)" --only-coarse
 row "default, without GMM" --no-gmm
 row "default, without the ground mask" --no-ground-mask
@@ -71,6 +74,7 @@ row "default, one coarse answer" --hypotheses 1
 for J in 12 16 32; do row "default, J = $J" --clusters $J; done
 for K in 1 3 5 7; do row "default, fine K = $K" --fine-K $K; done
 for S in 1 2 4 5 6; do row "default, S = $S" --steps $S; done
+[ "$rows" = default ] && exit 0
 row "paper, only coarse" --preset paper --only-coarse
 row "paper, without GMM" --preset paper --no-gmm
 for J in 12 16 32; do row "paper, J = $J" --preset paper --clusters $J; done
