@@ -87,12 +87,37 @@ void BM_DdimLoop(benchmark::State& state) {
 }
 BENCHMARK(BM_DdimLoop)->ArgName("S")->Arg(1)->Arg(3)->Unit(benchmark::kMillisecond);
 
+/// The target normals of the dense refinement, computed once per pair.
+const eadreg::Points3f& refinement_normals() {
+  static const eadreg::Points3f n =
+      eadreg::estimate_normals(*described().target.dense_tree, eadreg::presets::kitti().dense_normals);
+  return n;
+}
+
+void BM_RefinementNormals(benchmark::State& state) {
+  const auto& d = described();
+  const eadreg::NormalOptions options = eadreg::presets::kitti().dense_normals;
+  for (auto _ : state) benchmark::DoNotOptimize(eadreg::estimate_normals(*d.target.dense_tree, options));
+}
+BENCHMARK(BM_RefinementNormals)->Unit(benchmark::kMillisecond);
+
+/// Ranking one coarse answer (docs/pipeline.md): the fine superpoints against the dense target.
+void BM_AnswerSupport(benchmark::State& state) {
+  const auto& d = described();
+  const Eigen::Vector2d weak = eadreg::least_constrained_direction(refinement_normals());
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(eadreg::answer_support(d.source.levels.back().points, pair().T_target_source,
+                                                    *d.target.dense_tree, refinement_normals(), weak, 2.0));
+  }
+}
+BENCHMARK(BM_AnswerSupport)->Unit(benchmark::kMillisecond);
+
+/// Refining one answer: point-to-plane ICP on the 16384 points.
 void BM_DenseRefinement(benchmark::State& state) {
   const auto& d = described();
-  const eadreg::FpfhDescriptor descriptor;
+  const eadreg::Points3f& normals = refinement_normals();
   const eadreg::PointToPlaneIcp icp;
   for (auto _ : state) {
-    const eadreg::Points3f normals = eadreg::estimate_normals(*d.target.dense_tree, descriptor.normals);
     benchmark::DoNotOptimize(icp.refine(d.source.dense, *d.target.dense_tree, normals, pair().T_target_source));
   }
 }
