@@ -58,7 +58,7 @@ struct PipelineOptions {
   /// the simulated validation VLP-16 sequence; KITTI unchanged).
   NormalOptions dense_normals{Neighbourhood{3.0f, 48}};
   std::uint64_t seed = 0;    ///< subsets and the DDIM noise
-  int threads = 1;           ///< the two clouds are processed in parallel when > 1 and OpenMP is on
+  int threads = 1;           ///< > 1 with OpenMP: the two clouds, and the refinement normals, in parallel; same result
   std::size_t min_points = 100;       ///< distinct points after the voxel grid, per cloud
   /// Support the dense refinement must find, else the answer is low_confidence.
   /// Ground points lie on a plane at any horizontal offset, so wrong answers
@@ -333,7 +333,7 @@ class Pipeline {
     if (options.dense_refinement) {
       // Once per pair: every coarse answer tried refines against the same target.
       t = clock::now();
-      tgt.refinement_normals = estimate_normals(*tgt.dense_tree, options.dense_normals);
+      tgt.refinement_normals = estimate_normals(*tgt.dense_tree, options.dense_normals, options.threads);
       dense_ms += detail::elapsed_ms(t);
     }
     RegistrationResult best;
