@@ -2,8 +2,10 @@
 // Dense point-to-plane ICP, warm-started from the fine stage. Not part of the
 // paper: the default preset adds it because it measurably improves accuracy
 // (docs/ablations.md); the `paper` preset uses NullDenseRefiner.
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include <Eigen/Cholesky>

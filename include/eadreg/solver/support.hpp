@@ -3,7 +3,6 @@
 // surfaces. Not part of the paper: the default preset ranks coarse answers
 // by answer_support() and checks the final one with
 // weak_direction_support() (docs/result.md).
-#include <algorithm>
 #include <cmath>
 
 #include <Eigen/Eigenvalues>
