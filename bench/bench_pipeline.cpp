@@ -107,7 +107,8 @@ void BM_AnswerSupport(benchmark::State& state) {
   const Eigen::Vector2d weak = eadreg::least_constrained_direction(refinement_normals());
   for (auto _ : state) {
     benchmark::DoNotOptimize(eadreg::answer_support(d.source.levels.back().points, pair().T_target_source,
-                                                    *d.target.dense_tree, refinement_normals(), weak, 2.0));
+                                                    *d.target.dense_tree, refinement_normals(), weak,
+                                                    eadreg::presets::kitti().coarse_support_gate_m));
   }
 }
 BENCHMARK(BM_AnswerSupport)->Unit(benchmark::kMillisecond);

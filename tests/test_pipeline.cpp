@@ -107,26 +107,17 @@ TEST_CASE("pipeline input checks", "[pipeline]") {
   eadreg::PipelineOptions bad = eadreg::presets::kitti();
   bad.threads = 0;
   CHECK_THROWS_AS(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}), eadreg::invalid_argument);
-  bad = eadreg::presets::kitti();
-  bad.coarse_hypotheses = 0;
-  CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}),
-                    Catch::Contains("coarse_hypotheses"));
-  bad = eadreg::presets::kitti();
-  bad.coarse_cliques = 0;
-  CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}),
-                    Catch::Contains("coarse_cliques"));
-  bad = eadreg::presets::kitti();
-  bad.coarse_support_gate_m = 0.0;
-  CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}),
-                    Catch::Contains("coarse_support_gate_m"));
-  bad = eadreg::presets::kitti();
-  bad.retry_coarse_k = -1;
-  CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}),
-                    Catch::Contains("retry_coarse_k"));
-  bad = eadreg::presets::kitti();
-  bad.support_gate_m = 0.0;
-  CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), bad}),
-                    Catch::Contains("support_gate_m"));
+  // Each invalid option is rejected with its name in the message.
+  const auto rejected = [&pair](void (*spoil)(eadreg::PipelineOptions&), const char* name) {
+    eadreg::PipelineOptions options = eadreg::presets::kitti();
+    spoil(options);
+    CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), options}), Catch::Contains(name));
+  };
+  rejected([](eadreg::PipelineOptions& o) { o.coarse_hypotheses = 0; }, "coarse_hypotheses");
+  rejected([](eadreg::PipelineOptions& o) { o.coarse_cliques = 0; }, "coarse_cliques");
+  rejected([](eadreg::PipelineOptions& o) { o.coarse_support_gate_m = 0.0; }, "coarse_support_gate_m");
+  rejected([](eadreg::PipelineOptions& o) { o.retry_coarse_k = -1; }, "retry_coarse_k");
+  rejected([](eadreg::PipelineOptions& o) { o.support_gate_m = 0.0; }, "support_gate_m");
   // A model trained on other descriptors cannot drive this pipeline.
   CHECK_THROWS_WITH(eadreg::Pipeline<>(eadreg::Model::from_weights(eadreg_test::fixture_weights(16))),
                     Catch::Contains("16-d"));

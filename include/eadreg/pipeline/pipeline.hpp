@@ -6,9 +6,9 @@
 #include <algorithm>
 #include <chrono>
 #include <memory>
+#include <numeric>
 #include <random>
 #include <string>
-#include <tuple>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -118,6 +118,7 @@ struct CloudFeatures {
   std::vector<LevelFeatures> levels;    ///< coarse first
   std::unique_ptr<KdTree3f> dense_tree;
   Points3f refinement_normals;          ///< the target's, for the dense refinement; set by the pipeline
+  Eigen::Vector2d weak_direction{1.0, 0.0};  ///< least_constrained_direction() of refinement_normals
   CloudDegeneracy degeneracy;           ///< when degenerate, no levels are computed
   double preprocess_ms = 0, detector_ms = 0, descriptor_ms = 0;
 };
@@ -334,6 +335,7 @@ class Pipeline {
       // Once per pair: every coarse answer tried refines against the same target.
       t = clock::now();
       tgt.refinement_normals = estimate_normals(*tgt.dense_tree, options.dense_normals, options.threads);
+      tgt.weak_direction = least_constrained_direction(tgt.refinement_normals);
       dense_ms += detail::elapsed_ms(t);
     }
     RegistrationResult best;
@@ -450,7 +452,7 @@ class Pipeline {
       r.inlier_ratio = icp.inlier_ratio;
       r.structure_ratio = icp.structure_ratio;
       r.weak_direction_support = weak_direction_support(src.dense, icp.T_target_source, tgt.dense, target_normals,
-                                                        options.support_gate_m);
+                                                        tgt.weak_direction, options.support_gate_m);
       if (icp.degenerate) {
         r.status = Status::degenerate;
         r.message = "the dense refinement is unconstrained in some direction (smallest information eigenvalue " +
@@ -484,19 +486,18 @@ class Pipeline {
   /// support; stable, so ties keep the clique order.
   void rank_by_support(std::vector<Transform>& answers, const Points3f& source_superpoints,
                        const CloudFeatures& tgt) const {
-    const Eigen::Vector2d weak = least_constrained_direction(tgt.refinement_normals);
-    std::vector<std::tuple<double, double, std::size_t>> key(answers.size());
-    for (std::size_t h = 0; h < answers.size(); ++h) {
-      const AnswerSupport s = answer_support(source_superpoints, answers[h], *tgt.dense_tree, tgt.refinement_normals,
-                                             weak, options.coarse_support_gate_m);
-      key[h] = {s.structure * s.weak_direction, s.structure, h};
+    std::vector<std::pair<double, double>> key;
+    for (const Transform& T : answers) {
+      const AnswerSupport s = answer_support(source_superpoints, T, *tgt.dense_tree, tgt.refinement_normals,
+                                             tgt.weak_direction, options.coarse_support_gate_m);
+      key.emplace_back(s.structure * s.weak_direction, s.structure);
     }
-    std::stable_sort(key.begin(), key.end(), [](const auto& a, const auto& b) {
-      return std::get<0>(a) > std::get<0>(b) || (std::get<0>(a) == std::get<0>(b) && std::get<1>(a) > std::get<1>(b));
-    });
+    std::vector<std::size_t> order(answers.size());
+    std::iota(order.begin(), order.end(), std::size_t{0});
+    std::stable_sort(order.begin(), order.end(), [&key](std::size_t a, std::size_t b) { return key[a] > key[b]; });
     std::vector<Transform> ranked;
     ranked.reserve(answers.size());
-    for (const auto& k : key) ranked.push_back(answers[std::get<2>(k)]);
+    for (std::size_t h : order) ranked.push_back(answers[h]);
     answers = std::move(ranked);
   }
 

@@ -25,11 +25,13 @@ inline Eigen::Vector2d least_constrained_direction(const Points3f& target_normal
   return eig.eigenvectors().col(0);  // smallest eigenvalue first
 }
 
-/// Whether a normal lies within 60 degrees of the horizontal direction d: (n.d)^2 >= 0.25.
-inline bool faces(const Eigen::Vector3f& normal, const Eigen::Vector2d& d) {
+/// (n.d)^2 of a normal against the horizontal direction d; a surface faces d
+/// when its normal lies within 60 degrees of it: at least `min_facing_weight`.
+inline double facing_weight(const Eigen::Vector3f& normal, const Eigen::Vector2d& d) {
   const double along = normal.head<2>().cast<double>().dot(d);
-  return along * along >= 0.25;
+  return along * along;
 }
+inline constexpr double min_facing_weight = 0.25;
 
 struct AnswerSupport {
   double structure = 0.0;       ///< on target surfaces off the ground (|n_z| < max_normal_z)
@@ -58,7 +60,7 @@ inline AnswerSupport answer_support(const Points3f& source, const Transform& T_t
     if (d2 > gate2) continue;
     const Eigen::Vector3f n = target_normals.col(j);
     if (std::abs(n.z()) < max_normal_z) ++structure;
-    if (faces(n, weak_direction)) ++along;
+    if (facing_weight(n, weak_direction) >= min_facing_weight) ++along;
   }
   const auto total = static_cast<double>(source.cols());
   support.structure = static_cast<double>(structure) / total;
@@ -66,26 +68,26 @@ inline AnswerSupport answer_support(const Points3f& source, const Transform& T_t
   return support;
 }
 
-/// Support along the scene's least constrained horizontal direction, seen
-/// from the target: of the target points whose normal faces that direction
-/// (weight (n.d)^2), the weighted fraction with a warped source point within
-/// `gate` metres. In a straight street the facades fix everything but the
-/// shift along the street; an answer off along it keeps its walls on walls
-/// (high structure_ratio) and loses only the few surfaces facing along the
-/// street (poles, car ends, cross streets), which this counts.
+/// Support along the scene's least constrained horizontal direction
+/// (`weak_direction`, least_constrained_direction() of `target_normals`),
+/// seen from the target: of the target points whose normal faces it (weight
+/// (n.d)^2), the weighted fraction with a warped source point within `gate`
+/// metres. In a straight street the facades fix everything but the shift
+/// along the street; an answer off along it keeps its walls on walls (high
+/// structure_ratio) and loses only the few surfaces facing along the street
+/// (poles, car ends, cross streets), which this counts.
 inline double weak_direction_support(const Points3f& source, const Transform& T_target_source, const Points3f& target,
-                                     const Points3f& target_normals, double gate) {
+                                     const Points3f& target_normals, const Eigen::Vector2d& weak_direction,
+                                     double gate) {
   if (target_normals.cols() != target.cols()) {
     throw invalid_argument("weak_direction_support: one normal per target point is needed");
   }
-  const Eigen::Vector2d d = least_constrained_direction(target_normals);
   const KdTree3f warped_tree(transform_points(T_target_source, source));
   const float gate2 = static_cast<float>(gate * gate);
   double supported = 0.0, total = 0.0;
   for (Eigen::Index j = 0; j < target.cols(); ++j) {
-    const double along = target_normals.col(j).head<2>().cast<double>().dot(d);
-    const double w = along * along;
-    if (w < 0.25) continue;  // as faces(): normals within 60 degrees of d
+    const double w = facing_weight(target_normals.col(j), weak_direction);
+    if (w < min_facing_weight) continue;
     total += w;
     if (warped_tree.nearest(target.col(j)).second <= gate2) supported += w;
   }
