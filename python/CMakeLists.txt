@@ -1,0 +1,51 @@
+# The `eadreg` Python module (pybind11), built for EADREG_PYTHON (Debian's
+# /usr/bin/python3 by default). Importable from the build tree with
+# PYTHONPATH=<build>/python; installed into EADREG_PYTHON_INSTALL_DIR.
+# docs/python.md.
+set(Python_EXECUTABLE ${EADREG_PYTHON} CACHE FILEPATH "Python the eadreg module is built for" FORCE)
+set(PYBIND11_FINDPYTHON ON)
+find_package(pybind11 2.6 CONFIG QUIET)
+if(NOT pybind11_FOUND)
+  message(FATAL_ERROR "EADREG_BUILD_PYTHON needs pybind11 (Debian: pybind11-dev python3-dev, "
+                      "installed by scripts/install-deps.sh); or configure with -DEADREG_BUILD_PYTHON=OFF")
+endif()
+
+# NO_EXTRAS: no LTO (the CLI has none; its float sums then round alike) and no strip.
+pybind11_add_module(eadreg_python NO_EXTRAS eadreg_module.cpp)
+set_target_properties(eadreg_python PROPERTIES OUTPUT_NAME eadreg LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(eadreg_python PRIVATE eadreg::eadreg)
+# The same flags as the CLI, so that a registration costs what it costs there.
+target_compile_options(eadreg_python PRIVATE ${EADREG_WARNINGS} ${EADREG_PROGRAM_FLAGS})
+target_compile_definitions(eadreg_python PRIVATE EIGEN_DONT_PARALLELIZE EADREG_VERSION="${PROJECT_VERSION}")
+find_package(OpenMP)
+if(OpenMP_CXX_FOUND)
+  target_link_libraries(eadreg_python PRIVATE OpenMP::OpenMP_CXX)  # threads > 1
+endif()
+
+# Relative to the install prefix: <prefix>/lib/python3.X/dist-packages on
+# Debian (on its sys.path for /usr/local and /usr), site-packages elsewhere.
+execute_process(
+  COMMAND ${Python_EXECUTABLE} -c
+    "import os, sysconfig; p = os.path.relpath(sysconfig.get_path('platlib', 'posix_prefix', vars={'platbase': '/p', 'base': '/p'}), '/p'); print(p.replace('site-packages', 'dist-packages') if 'deb_system' in sysconfig.get_scheme_names() else p)"
+  OUTPUT_VARIABLE EADREG_PYTHON_DEFAULT_INSTALL_DIR OUTPUT_STRIP_TRAILING_WHITESPACE)
+set(EADREG_PYTHON_INSTALL_DIR ${EADREG_PYTHON_DEFAULT_INSTALL_DIR} CACHE STRING
+    "Where `install` puts the eadreg Python module (relative to CMAKE_INSTALL_PREFIX, or absolute)")
+install(TARGETS eadreg_python LIBRARY DESTINATION ${EADREG_PYTHON_INSTALL_DIR})
+
+# Tests (python/tests/test_bindings.py): a simulated HDL-64E pair from
+# eadreg-sim, the C++ answer from the CLI's `register --json`; both are
+# built only with EADREG_BUILD_EXAMPLES (tools/ is added before python/).
+if(EADREG_BUILD_TESTS AND TARGET eadreg_cli AND TARGET eadreg-sim)
+  set(data ${CMAKE_CURRENT_BINARY_DIR}/test_data)
+  add_test(NAME python_sim_pair
+           COMMAND $<TARGET_FILE:eadreg-sim> --seed 5 --style suburban --sensor hdl64e --frames 11 --out ${data} --quiet)
+  set_tests_properties(python_sim_pair PROPERTIES FIXTURES_SETUP eadreg_python_data TIMEOUT 120)
+  foreach(group matches_cpp bad_inputs threads api)
+    add_test(NAME python_${group}
+             COMMAND ${Python_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/tests/test_bindings.py ${group}
+                     --data ${data} --cli $<TARGET_FILE:eadreg_cli> --model ${PROJECT_SOURCE_DIR}/models/eadreg.eadw)
+    set_tests_properties(python_${group} PROPERTIES
+      FIXTURES_REQUIRED eadreg_python_data TIMEOUT 300
+      ENVIRONMENT "PYTHONPATH=$<TARGET_FILE_DIR:eadreg_python>")
+  endforeach()
+endif()
