@@ -30,7 +30,9 @@ execute_process(
   OUTPUT_VARIABLE EADREG_PYTHON_DEFAULT_INSTALL_DIR OUTPUT_STRIP_TRAILING_WHITESPACE)
 set(EADREG_PYTHON_INSTALL_DIR ${EADREG_PYTHON_DEFAULT_INSTALL_DIR} CACHE STRING
     "Where `install` puts the eadreg Python module (relative to CMAKE_INSTALL_PREFIX, or absolute)")
-install(TARGETS eadreg_python LIBRARY DESTINATION ${EADREG_PYTHON_INSTALL_DIR})
+# OPTIONAL: an install of the headers alone (scripts/test-consumers.sh installs
+# without building) skips the module instead of failing.
+install(TARGETS eadreg_python LIBRARY DESTINATION ${EADREG_PYTHON_INSTALL_DIR} OPTIONAL)
 
 # Tests (python/tests/test_bindings.py): a simulated HDL-64E pair from
 # eadreg-sim, the C++ answer from the CLI's `register --json`; both are
@@ -48,4 +50,14 @@ if(EADREG_BUILD_TESTS AND TARGET eadreg_cli AND TARGET eadreg-sim)
       FIXTURES_REQUIRED eadreg_python_data TIMEOUT 300
       ENVIRONMENT "PYTHONPATH=$<TARGET_FILE_DIR:eadreg_python>")
   endforeach()
+endif()
+
+# The C++ side of python/tests/time_align.py, built only on request
+# (cmake --build B --target eadreg_time_align_cpp), with the module's flags.
+add_executable(eadreg_time_align_cpp EXCLUDE_FROM_ALL tests/time_align_cpp.cpp)
+target_link_libraries(eadreg_time_align_cpp PRIVATE eadreg::eadreg)
+target_compile_options(eadreg_time_align_cpp PRIVATE ${EADREG_WARNINGS} ${EADREG_PROGRAM_FLAGS})
+target_compile_definitions(eadreg_time_align_cpp PRIVATE EIGEN_DONT_PARALLELIZE)
+if(OpenMP_CXX_FOUND)
+  target_link_libraries(eadreg_time_align_cpp PRIVATE OpenMP::OpenMP_CXX)
 endif()
