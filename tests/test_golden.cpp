@@ -5,7 +5,8 @@
 //
 // The golden file is $EADREG_GOLDEN (the training smoke test sets it) or the
 // shipped models/eadreg.golden.eadw; the model is the same path without
-// ".golden". Skips with a message when neither exists.
+// ".golden". A missing file fails the test: the shipped one is part of the
+// repository.
 #include <catch2/catch.hpp>
 
 #include <algorithm>
@@ -16,6 +17,7 @@
 
 #include <eadreg/correspondence/candidates.hpp>
 #include <eadreg/correspondence/features.hpp>
+#include <eadreg/diffusion/autoregressive_refiner.hpp>
 #include <eadreg/nn/layers.hpp>
 #include <eadreg/pipeline/model.hpp>
 #include <eadreg/solver/weighted_kabsch.hpp>
@@ -73,10 +75,8 @@ Eigen::MatrixXf columns_of(const Eigen::MatrixXf& all, const std::vector<std::ui
 
 TEST_CASE("golden vectors from training replay through the C++ stages", "[golden]") {
   const std::string path = golden_path();
-  if (!std::ifstream(path).good()) {
-    WARN("skipped: no golden vectors at " << path << " (train a model or set EADREG_GOLDEN)");
-    return;
-  }
+  INFO("golden vectors: " << path);
+  REQUIRE(std::ifstream(path).good());
   const std::string suffix = ".golden.eadw";
   REQUIRE(path.size() > suffix.size());
   const std::string model_path = path.substr(0, path.size() - suffix.size()) + ".eadw";
@@ -146,42 +146,77 @@ TEST_CASE("golden vectors from training replay through the C++ stages", "[golden
   const Eigen::Matrix4d python_T_coarse = g.matrix("coarse.T").cast<double>();
   CHECK((T_coarse.T_target_source - python_T_coarse).cwiseAbs().maxCoeff() <= 1e-4 * std::max(1.0, python_T_coarse.cwiseAbs().maxCoeff()));
 
-  // First fine step (Algorithm 1, lines 2-6) from python's coarse transform.
+  // Every step of Algorithm 1 at the first fine level from python's coarse
+  // transform: candidates selected once, then S steps.
   const Level fsrc = level(g, "src", 1), ftgt = level(g, "tgt", 1);
   const auto Kf = static_cast<Eigen::Index>(g.get_int("fine_k"));
-  const eadreg::Points3f warped = eadreg::transform_points(python_T_coarse, fsrc.points);
-  const eadreg::Candidates fine_ours = eadreg::spatial_candidates(warped, ftgt.points, static_cast<std::size_t>(Kf));
+  const eadreg::Points3f start_warped = eadreg::transform_points(python_T_coarse, fsrc.points);
+  const eadreg::Candidates fine_ours = eadreg::spatial_candidates(start_warped, ftgt.points, static_cast<std::size_t>(Kf));
   const Eigen::MatrixXf fine_ids = g.matrix("fine.candidates");
   double fine_worst = 0.0;
   for (Eigen::Index i = 0; i < fine_ours.size(); ++i)
     for (Eigen::Index k = 0; k < Kf; ++k) {
-      const double d_ours = (warped.col(i) - ftgt.points.col(fine_ours.target_indices(k, i))).cast<double>().norm();
-      const double d_python = (warped.col(i) - ftgt.points.col(static_cast<Eigen::Index>(fine_ids(i, k)))).cast<double>().norm();
+      const double d_ours = (start_warped.col(i) - ftgt.points.col(fine_ours.target_indices(k, i))).cast<double>().norm();
+      const double d_python = (start_warped.col(i) - ftgt.points.col(static_cast<Eigen::Index>(fine_ids(i, k)))).cast<double>().norm();
       fine_worst = std::max(fine_worst, std::abs(d_ours - d_python));
     }
   CHECK(fine_worst <= 1e-4);  // metres
-  std::vector<std::uint32_t> all_sources(static_cast<std::size_t>(warped.cols()));
+  std::vector<std::uint32_t> all_sources(static_cast<std::size_t>(start_warped.cols()));
   for (std::size_t i = 0; i < all_sources.size(); ++i) all_sources[i] = static_cast<std::uint32_t>(i);
   std::vector<std::uint32_t> all_targets(static_cast<std::size_t>(ftgt.points.cols()));
   for (std::size_t i = 0; i < all_targets.size(); ++i) all_targets[i] = static_cast<std::uint32_t>(i);
   const eadreg::Candidates fine_theirs = candidates_from(fine_ids, all_sources, all_targets);
-  const eadreg::SuperpointsRef warped_ref{warped, fsrc.descriptors, fsrc.uncertainties};
-  const Eigen::MatrixXf fine_features = eadreg::fine_features(warped_ref, ftgt.ref(), fine_theirs);
   const Eigen::Index E = model->hyper().time_embedding_dim;
-  const Eigen::MatrixXf x_t = g.matrix("fine.x_t").transpose();  // K x N
-  Eigen::MatrixXf input(1 + E + fine_features.rows(), fine_features.cols());
-  input.row(0) = Eigen::Map<const Eigen::RowVectorXf>(x_t.data(), x_t.size());
-  input.middleRows(1, E) = eadreg::sinusoidal_time_embedding(static_cast<double>(g.get_int("fine.timestep")), E).replicate(1, input.cols());
-  input.bottomRows(fine_features.rows()) = fine_features;
-  const eadreg::CorrespondenceOutput fine = model->fine().forward(input, Kf, static_cast<float>(model->hyper().fine_logit_scale));
-  CHECK(relative_error(fine.logits, g.matrix("fine.c0").transpose()) <= 1e-5);
-  CHECK(relative_error(fine.confidence, g.vector("fine.confidence")) <= 1e-5);
-  eadreg::Points3f fine_fused = eadreg::Points3f::Zero(3, warped.cols());
-  for (Eigen::Index i = 0; i < warped.cols(); ++i)
-    for (Eigen::Index k = 0; k < Kf; ++k) fine_fused.col(i) += fine.weights(k, i) * ftgt.points.col(fine_theirs.target_indices(k, i));
-  const eadreg::WeightedKabschResult step = eadreg::weighted_kabsch(warped, fine_fused, fine.confidence.cast<double>());
-  REQUIRE(step.ok());
-  const Eigen::Matrix4d T_fine = step.T_target_source * python_T_coarse;
-  const Eigen::Matrix4d python_T_fine = g.matrix("fine.T").cast<double>();
-  CHECK((T_fine - python_T_fine).cwiseAbs().maxCoeff() <= 1e-4 * std::max(1.0, python_T_fine.cwiseAbs().maxCoeff()));
+  const auto steps = static_cast<int>(g.get_int("fine.steps"));
+  REQUIRE(steps == model->hyper().sampling_steps);
+  Eigen::Matrix4d python_T_step = python_T_coarse;
+  for (int s = 0; s < steps; ++s) {
+    // Each step replayed from python's inputs (its C_t and the transform so far).
+    INFO("fine step " << s);
+    const std::string p = "fine." + std::to_string(s) + ".";
+    const eadreg::Points3f warped = eadreg::transform_points(python_T_step, fsrc.points);
+    const eadreg::SuperpointsRef warped_ref{warped, fsrc.descriptors, fsrc.uncertainties};
+    const Eigen::MatrixXf fine_features = eadreg::fine_features(warped_ref, ftgt.ref(), fine_theirs);
+    const Eigen::MatrixXf x_t = g.matrix(p + "x_t").transpose();  // K x N
+    Eigen::MatrixXf input(1 + E + fine_features.rows(), fine_features.cols());
+    input.row(0) = Eigen::Map<const Eigen::RowVectorXf>(x_t.data(), x_t.size());
+    input.middleRows(1, E) = eadreg::sinusoidal_time_embedding(static_cast<double>(g.get_int(p + "timestep")), E).replicate(1, input.cols());
+    input.bottomRows(fine_features.rows()) = fine_features;
+    const eadreg::CorrespondenceOutput fine = model->fine().forward(input, Kf, static_cast<float>(model->hyper().fine_logit_scale));
+    CHECK(relative_error(fine.logits, g.matrix(p + "c0").transpose()) <= 1e-5);
+    CHECK(relative_error(fine.confidence, g.vector(p + "confidence")) <= 1e-5);
+    eadreg::Points3f fine_fused = eadreg::Points3f::Zero(3, warped.cols());
+    for (Eigen::Index i = 0; i < warped.cols(); ++i)
+      for (Eigen::Index k = 0; k < Kf; ++k) fine_fused.col(i) += fine.weights(k, i) * ftgt.points.col(fine_theirs.target_indices(k, i));
+    const eadreg::WeightedKabschResult step = eadreg::weighted_kabsch(warped, fine_fused, fine.confidence.cast<double>());
+    REQUIRE(step.ok());
+    const Eigen::Matrix4d T_fine = step.T_target_source * python_T_step;
+    python_T_step = g.matrix(p + "T").cast<double>();
+    CHECK((T_fine - python_T_step).cwiseAbs().maxCoeff() <= 1e-4 * std::max(1.0, python_T_step.cwiseAbs().maxCoeff()));
+  }
+
+  // The whole level through AutoregressiveDdimRefiner from python's C_T: the
+  // DDIM updates between steps included.
+  const eadreg::DdimScheduler scheduler(model->hyper().training_steps,
+                                        eadreg::noise_schedule_from_string(model->hyper().noise_schedule));
+  eadreg::FineStepSettings settings;
+  settings.K = static_cast<int>(Kf);
+  settings.sampling_steps = steps;
+  settings.eta = 0.0;
+  settings.time_embedding_dim = static_cast<int>(E);
+  settings.logit_scale = static_cast<float>(model->hyper().fine_logit_scale);
+  std::mt19937_64 rng(0);
+  const eadreg::KdTree3f target_tree(ftgt.points);
+  const eadreg::FineLevelResult level_result = eadreg::AutoregressiveDdimRefiner{}.refine_level_from(
+      fsrc.ref(), ftgt.ref(), target_tree, python_T_coarse, g.matrix("fine.0.x_t").transpose(), model->fine(), scheduler,
+      settings, rng);
+  REQUIRE(level_result.step_transforms.size() == static_cast<std::size_t>(steps));
+  for (int s = 0; s < steps; ++s) {
+    INFO("refiner step " << s);
+    const std::string p = "fine." + std::to_string(s) + ".";
+    const Eigen::Matrix4d python_T = g.matrix(p + "T").cast<double>();
+    CHECK((level_result.step_transforms[static_cast<std::size_t>(s)] - python_T).cwiseAbs().maxCoeff() <=
+          1e-4 * std::max(1.0, python_T.cwiseAbs().maxCoeff()));
+    CHECK(relative_error(level_result.step_denoised[static_cast<std::size_t>(s)], g.matrix(p + "c0").transpose()) <= 1e-4);
+  }
 }

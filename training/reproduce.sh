@@ -11,7 +11,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 work="$(realpath -m "${1:-$root/build/training}")"
 kitti="${KITTI_ROOT:-$root/../shared/data/kitti00}"
-epochs="${EPOCHS:-5}"
+epochs="${EPOCHS:-6}"
 python=/usr/bin/python3
 cd "$root"
 bash scripts/install-deps.sh
@@ -55,6 +55,6 @@ fi
 [ -d "$work/dump_kitti" ] && train_sets+=("$work/dump_kitti")
 train_sets+=("$work/dump_sim_train")
 "$python" training/train.py --train "${train_sets[@]}" --val "$work/dump_sim_val" --out "$work/eadreg.eadw" \
-  --epochs "$epochs" --batch 8 --threads "$(nproc)" --curves "$work/curves.json"
+  --epochs "$epochs" --lr-step 2 --batch 8 --threads "$(nproc)" --curves "$work/curves.json"
 "$python" training/plot_curves.py "$work/curves.json" "$work/learning_curves.png"
 echo "model: $work/eadreg.eadw (copy it with its .golden.eadw to models/ to ship it)"

@@ -4,7 +4,6 @@ by `eadreg dump`, then exports the flat-binary model (batch norm folded) and
 golden vectors. Run with Debian's /usr/bin/python3; docs/training.md."""
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -16,7 +15,7 @@ from eadreg_train import ddim, features  # noqa: E402
 from eadreg_train.data import PairSet  # noqa: E402
 from eadreg_train.geometry import random_rotation, rre_deg, rte_m, transform_loss  # noqa: E402
 from eadreg_train.model import CorrespondenceNet  # noqa: E402
-from eadreg_train.stages import coarse_stage, fine_stage, gt_correspondence  # noqa: E402
+from eadreg_train.stages import coarse_stage, fine_diffusion_step, fine_stage  # noqa: E402
 
 
 def parse_args():
@@ -27,6 +26,9 @@ def parse_args():
     a.add_argument('--epochs', type=int, default=20)
     a.add_argument('--batch', type=int, default=8)
     a.add_argument('--lr', type=float, default=1e-3)
+    a.add_argument('--lr-step', type=int, default=0,
+                   help='halve the learning rate every this many epochs (the paper: 10 of 50, batch 16); '
+                        '0 = every quarter of the epochs')
     a.add_argument('--limit', type=int, default=0, help='use at most this many training pairs')
     a.add_argument('--K-coarse', type=int, default=8)
     a.add_argument('--K-fine', type=int, default=3)
@@ -38,6 +40,8 @@ def parse_args():
     a.add_argument('--alpha', type=float, default=4.0, help='rotation loss weight (eq. 16)')
     a.add_argument('--aux', type=float, default=1.0, help='weight of the match and confidence losses')
     a.add_argument('--teacher', type=float, default=0.5, help='probability the fine stage starts from a perturbed GT')
+    a.add_argument('--c-gt', default='nearest', choices=('nearest', 'sinkhorn'),
+                   help='C_gt of the fine stage (section 3.4): nearest candidate to the GT-warped source, or the OT plan')
     a.add_argument('--seed', type=int, default=1)
     a.add_argument('--threads', type=int, default=0)
     a.add_argument('--curves', default='', help='write learning curves (json) here')
@@ -70,6 +74,32 @@ def augment(batch, generator, levels):
     return batch
 
 
+def perturbed_start(R_gt, t_gt, generator):
+    """Per pair, a start near the truth: yaw up to 3 deg, roll and pitch up to
+    1 deg, translation up to 1.5 m per axis, each scaled by one U(0, 1) draw so
+    that small and large errors are both seen (as after a good or a rough
+    coarse stage)."""
+    B = R_gt.shape[0]
+    R, t = R_gt.clone(), t_gt.clone()
+    for b in range(B):
+        scale = float(torch.rand(1, generator=generator))
+        R[b] = random_rotation(generator, 3.0 * scale, 1.0 * scale) @ R_gt[b]
+        t[b] = t_gt[b] + (torch.rand(3, generator=generator) * 2 - 1) * 1.5 * scale
+    return R, t
+
+
+def fine_losses(out, batch, level, cfg, R_gt, t_gt):
+    """Per fine level: the transform loss (eq. 16-18) on the step's SVD, the
+    diffusion loss (eq. 20) and a confidence cross-entropy (whether any
+    candidate lies within 0.5 m of the GT-warped source)."""
+    diff = ((out['c0'] - out['c_gt']) ** 2).mean()
+    warped_gt = batch[f'src_{level}_xyz'] @ R_gt.transpose(1, 2) + t_gt.unsqueeze(1)
+    d = (warped_gt.unsqueeze(2) - out['cand']).norm(dim=-1)
+    has = (d.min(-1).values < 0.5).float()
+    bce = torch.nn.functional.binary_cross_entropy(out['confidence'].clamp(1e-6, 1 - 1e-6), has)
+    return transform_loss(out['R'], out['t'], R_gt, t_gt, cfg['alpha']) + diff + cfg['aux'] * bce
+
+
 def run_batch(nets, batch, cfg, schedule, generator, train):
     coarse_net, fine_net = nets
     levels = cfg['levels']
@@ -81,28 +111,24 @@ def run_batch(nets, batch, cfg, schedule, generator, train):
     dist = (gt_src.unsqueeze(2) - c['cand']).norm(dim=-1)
     loss = loss + cfg['aux'] * match_losses(dist, c['weights'], c['confidence'], c['keep'].float(), 1.0)
     R, t = c['R'].detach(), c['t'].detach()
-    if train and torch.rand(1, generator=generator) < cfg['teacher']:
-        # Start the fine stage near the truth, as a good coarse stage would.
-        dR = random_rotation(generator, 2.0, 1.0)
-        R = dR.unsqueeze(0) @ R_gt
-        t = t_gt + (torch.rand(t_gt.shape, generator=generator) - 0.5)
+    if not train:
+        for level in levels[1:]:
+            R, t = fine_stage(fine_net, batch, level, cfg['K_fine'], R, t, schedule, cfg['time_dim'], cfg['logit_scale'],
+                              cfg['steps'], generator=generator)
+        return loss, (c['R'].detach(), c['t'].detach()), (R, t)
+    # Diffusion training (eq. 20): each pair's fine stage starts from its
+    # coarse answer or, with probability `teacher`, from a perturbed truth.
+    R_p, t_p = perturbed_start(R_gt, t_gt, generator)
+    use_p = (torch.rand(R.shape[0], generator=generator) < cfg['teacher']).view(-1, 1, 1)
+    R = torch.where(use_p, R_p, R)
+    t = torch.where(use_p.view(-1, 1), t_p, t)
     fine_terms = []
-
-    def on_step(level):
-        def hook(_, out):
-            C_gt = 2 * gt_correspondence(batch, level, out['idx']) - 1
-            diff = ((out['c0'] - C_gt) ** 2).mean()  # eq. 19
-            warped_gt = batch[f'src_{level}_xyz'] @ R_gt.transpose(1, 2) + t_gt.unsqueeze(1)
-            d = (warped_gt.unsqueeze(2) - out['cand']).norm(dim=-1)
-            has = (d.min(-1).values < 0.5).float()
-            bce = torch.nn.functional.binary_cross_entropy(out['confidence'].clamp(1e-6, 1 - 1e-6), has)
-            fine_terms.append(transform_loss(out['R'], out['t'], R_gt, t_gt, cfg['alpha']) + diff + cfg['aux'] * bce)
-        return hook
-
     for level in levels[1:]:
-        R, t = fine_stage(fine_net, batch, level, cfg['K_fine'], R, t, schedule, cfg['time_dim'], cfg['logit_scale'],
-                          cfg['steps'], generator=generator, on_step=on_step(level))
-    loss = loss + sum(fine_terms) / max(len(fine_terms), 1)
+        out = fine_diffusion_step(fine_net, batch, level, cfg['K_fine'], R, t, schedule, cfg['time_dim'],
+                                  cfg['logit_scale'], generator, cfg['c_gt'])
+        fine_terms.append(fine_losses(out, batch, level, cfg, R_gt, t_gt))
+        R, t = out['R'].detach(), out['t'].detach()
+    loss = loss + sum(fine_terms) / len(fine_terms)
     return loss, (c['R'].detach(), c['t'].detach()), (R, t)
 
 
@@ -134,20 +160,22 @@ def main():
         torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     t0 = time.time()
-    train_set = PairSet(args.train, args.limit or None)
-    val_set = PairSet(args.val) if args.val else None
+    sinkhorn = args.c_gt == 'sinkhorn'
+    train_set = PairSet(args.train, args.limit or None, sinkhorn)
+    val_set = PairSet(args.val, sinkhorn=sinkhorn) if args.val else None
     levels = train_set.levels
     D = train_set.pairs[0][f'src_{levels[0]}_desc'].shape[1]
     print(f'train pairs {len(train_set)}, val pairs {len(val_set) if val_set else 0}, levels {levels}, D={D}, '
           f'loaded in {time.time() - t0:.0f} s', file=sys.stderr)
     cfg = {'levels': levels, 'K_coarse': args.K_coarse, 'K_fine': args.K_fine, 'alpha': args.alpha, 'aux': args.aux,
-           'teacher': args.teacher, 'time_dim': args.time_dim, 'logit_scale': args.logit_scale, 'steps': args.steps}
+           'teacher': args.teacher, 'time_dim': args.time_dim, 'logit_scale': args.logit_scale, 'steps': args.steps,
+           'c_gt': args.c_gt}
     schedule = {'alpha_bar': ddim.alpha_bar(args.T, args.schedule)}
     coarse_net = CorrespondenceNet(features.coarse_channels(D))
     fine_net = CorrespondenceNet(1 + args.time_dim + features.fine_channels(D))
     params = list(coarse_net.parameters()) + list(fine_net.parameters())
     opt = torch.optim.Adam(params, lr=args.lr)
-    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(1, args.epochs // 4), gamma=0.5)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=args.lr_step or max(1, args.epochs // 4), gamma=0.5)
     g = torch.Generator().manual_seed(args.seed)
     loader = torch.utils.data.DataLoader(train_set, batch_size=args.batch, shuffle=True, generator=g, drop_last=True)
     val_loader = torch.utils.data.DataLoader(val_set, batch_size=args.batch) if val_set else None

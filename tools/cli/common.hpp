@@ -20,7 +20,7 @@ namespace eadreg::cli {
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "min-consistent", "retry-K"};
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "min-consistent", "retry-K", "fine-state"};
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
@@ -88,6 +88,7 @@ inline PipelineOptions pipeline_options(const Args& args) {
   if (args.has("hypotheses")) o.coarse_hypotheses = static_cast<int>(args.integer("hypotheses", 3, 1, 64));
   if (args.has("support-gate")) o.coarse_support_gate_m = args.real("support-gate", 2.0, 0.01, 100.0);
   if (args.has("retry-K")) o.retry_coarse_k = static_cast<int>(args.integer("retry-K", 16, 0, 64));
+  if (args.has("fine-state")) o.fine_state = fine_state_from_string(args.get("fine-state", "real"));
   if (args.has("min-consistent")) o.min_consistent = static_cast<int>(args.integer("min-consistent", 4, 1, 10000));
   if (args.has("icp-normal-radius")) {
     o.dense_normals.neighbourhood.radius = static_cast<float>(args.real("icp-normal-radius", 3.0, 0.05, 100.0));

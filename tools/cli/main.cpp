@@ -38,6 +38,7 @@ const char* kUsage =
     "                  --cliques N (coarse answers found) --hypotheses N (of them refined)\n"
     "                  --support-gate M (ranking them) --icp-normal-radius R --icp-normal-neighbours N\n"
     "                  --min-consistent N --retry-K n (0: no retry) --seed S\n"
+    "                  --fine-state real|zero|noise (what F_f sees as C_t; zero/noise are ablations)\n"
     "  eadreg view SRC TGT --out FILE.png|svg [--T F] [--gt F] [--weights F] [--correspondences N]\n"
     "              [--correct-within M] [pipeline options]   (T files: 12 or 16 numbers, row-major)\n"
     "scans: KITTI .bin, .ply or .pcd\n";
@@ -147,6 +148,9 @@ int cmd_eval(const std::vector<std::string>& argv) {
       j.field("rte_m", metrics[i].rte_m).field("rre_deg", metrics[i].rre_deg).field("ms", metrics[i].time_ms);
       j.field("status", eadreg::to_string(results[i].status)).field("coarse_k", results[i].coarse_k);
       j.field("coarse_hypothesis", results[i].coarse_hypothesis);
+      const eadreg::PairMetrics coarse = eadreg::evaluate_pair(results[i].T_coarse, jobs[i].T_target_source);
+      j.field("coarse_rte_m", coarse.rte_m).field("coarse_rre_deg", coarse.rre_deg);
+      j.field("fine_confidence", results[i].fine_confidence);
       j.field("inlier_ratio", results[i].inlier_ratio).field("structure_ratio", results[i].structure_ratio);
       j.field("weak_direction_support", results[i].weak_direction_support);
       j.field("success", metrics[i].success).end_object();

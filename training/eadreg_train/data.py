@@ -41,7 +41,7 @@ def sparse_supervision(src_xyz, tgt_xyz, T, top=8, scale=0.5):
 
 
 class PairSet(torch.utils.data.Dataset):
-    def __init__(self, roots, limit=None):
+    def __init__(self, roots, limit=None, sinkhorn=True):
         dirs = []
         for root in roots:
             dirs += sorted(d for d in glob.glob(os.path.join(root, '*')) if os.path.isfile(os.path.join(d, 'levels.txt')))
@@ -52,8 +52,9 @@ class PairSet(torch.utils.data.Dataset):
         self.pairs = []
         for d in dirs:
             p = load_pair(d)
-            for level in p['levels'][1:]:
-                p[f'sup_{level}'] = sparse_supervision(p[f'src_{level}_xyz'], p[f'tgt_{level}_xyz'], p['T'])
+            if sinkhorn:  # only the 'sinkhorn' C_gt needs the plan
+                for level in p['levels'][1:]:
+                    p[f'sup_{level}'] = sparse_supervision(p[f'src_{level}_xyz'], p[f'tgt_{level}_xyz'], p['T'])
             self.pairs.append(p)
         self.levels = self.pairs[0]['levels']
 

@@ -61,26 +61,25 @@ def write_golden(path, coarse_net, fine_net, cfg, args, levels, dataset):
         T[:3, :3] = c['R'][0].numpy()
         T[:3, 3] = c['t'][0].numpy()
         g.add_tensor('coarse.T', T)
+        # Every step of Algorithm 1 at the first fine level, from python's
+        # coarse transform and a seeded C_T.
         schedule = {'alpha_bar': ddim.alpha_bar(args.T, args.schedule)}
         steps = ddim.sampling_timesteps(args.T, cfg['steps'])
         gen = torch.Generator().manual_seed(0)
-        record = {}
-
-        def hook(s, out):
-            if s == 0:
-                record.update(out)
-
+        record = []
         fine_stage(fine_net, batch, levels[1], cfg['K_fine'], c['R'], c['t'], schedule, cfg['time_dim'],
-                   cfg['logit_scale'], 1, generator=gen, on_step=hook)
-        g.set_int('fine.timestep', steps[0])
-        g.add_tensor('fine.x_t', record['x_t'][0].numpy())
-        g.add_tensor('fine.candidates', record['idx'][0].float().numpy())
-        g.add_tensor('fine.c0', record['c0'][0].numpy())
-        g.add_tensor('fine.confidence', record['confidence'][0].numpy())
-        T = np.eye(4, dtype=np.float32)
-        T[:3, :3] = record['R'][0].numpy()
-        T[:3, 3] = record['t'][0].numpy()
-        g.add_tensor('fine.T', T)
+                   cfg['logit_scale'], cfg['steps'], generator=gen, on_step=lambda s, out: record.append(out))
+        g.set_int('fine.steps', len(steps))
+        g.add_tensor('fine.candidates', record[0]['idx'][0].float().numpy())
+        for s, out in enumerate(record):
+            g.set_int(f'fine.{s}.timestep', steps[s])
+            g.add_tensor(f'fine.{s}.x_t', out['x_t'][0].numpy())
+            g.add_tensor(f'fine.{s}.c0', out['c0'][0].numpy())
+            g.add_tensor(f'fine.{s}.confidence', out['confidence'][0].numpy())
+            T = np.eye(4, dtype=np.float32)
+            T[:3, :3] = out['R'][0].numpy()
+            T[:3, 3] = out['t'][0].numpy()
+            g.add_tensor(f'fine.{s}.T', T)
     g.save(path)
 
 

@@ -1,9 +1,14 @@
 """The coarse stage (eq. 3-9) and the autoregressive fine stage (eq. 10-15,
-Algorithm 1) in PyTorch, run exactly as the C++ pipeline runs them."""
+Algorithm 1) in PyTorch, run exactly as the C++ pipeline runs them, plus the
+fine stage's diffusion training step (section 3.4, eq. 20)."""
+
 import torch
 
 from . import ddim, features
 from .geometry import weighted_kabsch
+
+# What F_f sees as C_t: the real DDIM state, or the two ablations that blind it.
+FINE_STATES = ('real', 'zero', 'noise')
 
 
 def _level_inputs(batch, level):
@@ -23,38 +28,95 @@ def coarse_stage(net, batch, level, K, use_gmm=True):
     return {'R': R, 't': t, 'idx': idx, 'cand': cand, 'weights': w, 'confidence': conf, 'keep': skeep}
 
 
-def gt_correspondence(batch, level, idx):
-    """P~ over the K candidates from the sparse Sinkhorn plan: (B,N,K) in [0,1]."""
-    sup_idx = batch[f'sup_{level}_idx']  # (B,N,top)
-    sup_val = batch[f'sup_{level}_val']
-    match = (idx.unsqueeze(-1) == sup_idx.unsqueeze(2)).float()  # (B,N,K,top)
-    return (match * sup_val.unsqueeze(2)).sum(-1).clamp(0, 1)
+def warp(xyz, R, t):
+    return xyz @ R.transpose(1, 2) + t.unsqueeze(1)
 
 
-def fine_stage(net, batch, level, K, R, t, schedule, E, logit_scale, S, eta=0.0, generator=None, on_step=None):
-    """S DDIM steps at one fine level, starting from (R, t). Calls
-    on_step(step, out) after each step so training can add its losses."""
+def fine_candidates(batch, level, K, R, t):
+    """The K nearest target superpoints in 3D of the source warped by (R, t)
+    (eq. 11). The fine stage selects them once per level, so that row i,
+    column k of C_t names the same target at every step."""
+    return features.spatial_candidates(warp(batch[f'src_{level}_xyz'], R, t), batch[f'tgt_{level}_xyz'], K)
+
+
+def gt_correspondence(batch, level, idx, mode='nearest', radius=1.0):
+    """C_gt over the K candidates, (B,N,K) in [0,1] (section 3.4).
+    'nearest': 1 for the candidate nearest the GT-warped source point when it
+    lies within `radius`, else 0. 'sinkhorn': the optimal-transport plan
+    between the GT-warped source and the target, gathered at the candidates."""
+    if mode == 'sinkhorn':
+        sup_idx = batch[f'sup_{level}_idx']  # (B,N,top)
+        sup_val = batch[f'sup_{level}_val']
+        match = (idx.unsqueeze(-1) == sup_idx.unsqueeze(2)).float()  # (B,N,K,top)
+        return (match * sup_val.unsqueeze(2)).sum(-1).clamp(0, 1)
+    if mode != 'nearest':
+        raise ValueError(f'unknown C_gt mode {mode!r}')
+    R_gt, t_gt = batch['T'][:, :3, :3], batch['T'][:, :3, 3]
+    gt = warp(batch[f'src_{level}_xyz'], R_gt, t_gt)
+    cand = features.gather(batch[f'tgt_{level}_xyz'], idx)
+    d = (gt.unsqueeze(2) - cand).norm(dim=-1)  # (B,N,K)
+    best = d.argmin(-1, keepdim=True)
+    onehot = torch.zeros_like(d).scatter_(-1, best, 1.0)
+    return onehot * (d.gather(-1, best) < radius).float()
+
+
+def fine_step(net, batch, level, idx, R, t, c_t, t_steps, E, logit_scale):
+    """F_f on fixed candidates `idx` from the source warped by (R, t):
+    Ĉ_0 = F_f[C_t, t, F_G^t, F_D] (eq. 10-12), softmax weights (eq. 14), the
+    weighted SVD and the history product (eq. 15). t_steps: one timestep per
+    batch element."""
     sx, sd, su, tx, td, tu = _level_inputs(batch, level)
-    B, N, _ = sx.shape
+    B, N, K = idx.shape
+    warped = warp(sx, R, t)  # eq. 13
+    feat, cand = features.fine_features(warped, tx, sd, td, su, tu, idx)
+    temb = torch.stack([features.time_embedding(int(s), E) for s in t_steps]).view(B, E, 1).expand(B, E, N * K)
+    inp = torch.cat([c_t.reshape(B, 1, N * K), temb, feat], dim=1)
+    c0, w, conf = net(inp, K, logit_scale)
+    fused = (w.unsqueeze(-1) * cand).sum(2)
+    dR, dt = weighted_kabsch(warped, fused, conf)  # eq. 14
+    R_new = dR @ R  # eq. 15
+    t_new = (dR @ t.unsqueeze(-1)).squeeze(-1) + dt
+    return {'R': R_new, 't': t_new, 'cand': cand, 'c0': c0, 'confidence': conf}
+
+
+def fine_stage(net, batch, level, K, R, t, schedule, E, logit_scale, S, eta=0.0, generator=None, on_step=None,
+               state='real'):
+    """Algorithm 1 at one fine level, starting from (R, t): C_T ~ N(0, 1),
+    then S DDIM steps on candidates selected once. `state` 'zero' or 'noise'
+    replaces F_f's C_t input by zeros or fresh noise at every step (the
+    ablation that blinds the diffusion state). Calls on_step(s, out)."""
+    if state not in FINE_STATES:
+        raise ValueError(f'unknown fine state {state!r}')
     abar = schedule['alpha_bar']
     steps = ddim.sampling_timesteps(len(abar), S)
+    idx = fine_candidates(batch, level, K, R, t)
+    B, N, _ = idx.shape
     x_t = torch.randn(B, N, K, generator=generator)
     for s, t_step in enumerate(steps):
-        warped = sx @ R.transpose(1, 2) + t.unsqueeze(1)  # eq. 13
-        idx = features.spatial_candidates(warped, tx, K)
-        feat, cand = features.fine_features(warped, tx, sd, td, su, tu, idx)
-        temb = features.time_embedding(t_step, E).view(1, E, 1).expand(B, E, N * K)
-        inp = torch.cat([x_t.reshape(B, 1, N * K), temb, feat], dim=1)
-        c0, w, conf = net(inp, K, logit_scale)
-        fused = (w.unsqueeze(-1) * cand).sum(2)
-        dR, dt = weighted_kabsch(warped, fused, conf)  # eq. 14
-        R_new = dR @ R  # eq. 15: history product
-        t_new = (dR @ t.unsqueeze(-1)).squeeze(-1) + dt
-        out = {'R': R_new, 't': t_new, 'idx': idx, 'cand': cand, 'c0': c0, 'confidence': conf, 'x_t': x_t}
+        seen = x_t if state == 'real' else (torch.zeros_like(x_t) if state == 'zero' else torch.randn(B, N, K, generator=generator))
+        out = fine_step(net, batch, level, idx, R, t, seen, [t_step] * B, E, logit_scale)
+        out.update({'idx': idx, 'x_t': x_t})
         if on_step is not None:
             on_step(s, out)
         abar_t = float(abar[t_step])
         abar_prev = float(abar[steps[s + 1]]) if s + 1 < len(steps) else 1.0
-        x_t = ddim.ddim_step(x_t, c0.detach(), abar_t, abar_prev, eta)
-        R, t = R_new.detach(), t_new.detach()
+        x_t = ddim.ddim_step(x_t, out['c0'].detach(), abar_t, abar_prev, eta)
+        R, t = out['R'].detach(), out['t'].detach()
     return R, t
+
+
+def fine_diffusion_step(net, batch, level, K, R, t, schedule, E, logit_scale, generator, gt_mode='nearest'):
+    """One training step of the denoiser (eq. 20): candidates fixed by the
+    start transform (R, t), t ~ U{1..T} per pair, the forward process
+    C_t = sqrt(ᾱ_t) C_gt + sqrt(1 - ᾱ_t) ε on C_gt mapped to [-1, 1], and F_f
+    predicting Ĉ_0. Returns the step's output with 'c_gt' added."""
+    abar = schedule['alpha_bar']
+    idx = fine_candidates(batch, level, K, R, t)
+    c_gt = 2 * gt_correspondence(batch, level, idx, gt_mode) - 1
+    B = idx.shape[0]
+    t_steps = torch.randint(0, len(abar), (B,), generator=generator)  # index t-1 of t ~ U{1..T}
+    a = abar[t_steps].float().view(B, 1, 1)
+    c_t = a.sqrt() * c_gt + (1 - a).sqrt() * torch.randn(c_gt.shape, generator=generator)
+    out = fine_step(net, batch, level, idx, R, t, c_t, t_steps.tolist(), E, logit_scale)
+    out.update({'idx': idx, 'c_gt': c_gt, 'x_t': c_t})
+    return out

@@ -32,6 +32,7 @@
 #include "eadreg/sampling/superpoints.hpp"
 #include "eadreg/search/kdtree.hpp"
 #include "eadreg/solver/point_to_plane_icp.hpp"
+#include "eadreg/solver/superpoint_verifier.hpp"
 #include "eadreg/solver/support.hpp"
 #include "eadreg/solver/weighted_kabsch.hpp"
 
@@ -51,6 +52,9 @@ struct PipelineOptions {
   GroundMaskOptions ground{};
   bool use_consistency = true;   ///< pairwise-consistency gate before eq. 9 (not in the paper)
   bool dense_refinement = true;  ///< point-to-plane ICP after the fine stage (not in the paper)
+  FineState fine_state = FineState::denoised;  ///< zero / fresh_noise: ablations that blind F_f to C_t
+  /// The final check when dense_refinement is off (solver/superpoint_verifier.hpp).
+  SuperpointVerifierOptions superpoint_check{};
   /// Target normals for the dense refinement: the 48 nearest within 3 m.
   /// Dense scans find them within ~1 m; on sparse VLP-16 rings fewer (or
   /// closer) neighbours lie mostly on one ring, the ground normals tilt, and
@@ -347,7 +351,7 @@ class Pipeline {
     }
     best.stage_times.push_back({"coarse", coarse_ms});
     best.stage_times.push_back({"fine", fine_ms});
-    if (options.dense_refinement) best.stage_times.push_back({"dense_refine", dense_ms});
+    best.stage_times.push_back({options.dense_refinement ? "dense_refine" : "verify", dense_ms});
     return finish(best, start);
   }
 
@@ -424,6 +428,7 @@ class Pipeline {
       settings.eta = h.ddim_eta;
       settings.time_embedding_dim = h.time_embedding_dim;
       settings.logit_scale = static_cast<float>(h.fine_logit_scale);
+      settings.state = options.fine_state;
       std::mt19937_64 rng(options.seed);
       for (std::size_t l = 1; l < src.levels.size(); ++l) {
         const KdTree3f target_tree(tgt.levels[l].points);
@@ -442,9 +447,23 @@ class Pipeline {
     }
     fine_ms += detail::elapsed_ms(t);
 
+    if (!options.dense_refinement) {
+      // Without the dense refinement the fine superpoints are checked instead.
+      t = clock::now();
+      const double confidence = options.only_coarse ? r.coarse_confidence : r.fine_confidence;
+      const SuperpointCheck check = SuperpointVerifier{options.superpoint_check}.check(
+          src.levels.back().points, r.T_target_source, *tgt.dense_tree, tgt.levels.back().points, confidence);
+      r.inlier_ratio = check.inlier_ratio;
+      r.structure_ratio = check.structure_ratio;
+      r.weak_direction_support = check.weak_direction;
+      r.status = check.ok ? Status::ok : Status::low_confidence;
+      r.message = check.message;
+      dense_ms += detail::elapsed_ms(t);
+      return;
+    }
     // Dense refinement on the preprocessed clouds (default preset only).
     t = clock::now();
-    if (options.dense_refinement) {
+    {
       const Points3f& target_normals = tgt.refinement_normals;
       const PointToPlaneIcpResult icp = dense_refiner.refine(src.dense, *tgt.dense_tree, target_normals, r.T_target_source);
       dense_ms += detail::elapsed_ms(t);

@@ -18,10 +18,12 @@ inline PipelineOptions kitti() {
   return o;
 }
 
-/// The paper's pipeline only: coarse predictor + weighted SVD, DDIM fine stage.
+/// The paper's pipeline only: coarse predictor + weighted SVD, DDIM fine
+/// stage, at the levels the model was trained with; the final check is the
+/// superpoint verifier (solver/superpoint_verifier.hpp), since there is no
+/// dense refinement.
 inline PipelineOptions paper() {
   PipelineOptions o;
-  o.levels = {256, 512, 1024};
   o.descriptor_radii = {2.0f};
   o.use_consistency = false;
   o.dense_refinement = false;
