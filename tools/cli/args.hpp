@@ -19,25 +19,47 @@ class Args {
  public:
   /// `valued` options take a value; `flags` take none. Anything else is an error.
   Args(const std::vector<std::string>& argv, const std::set<std::string>& valued, const std::set<std::string>& flags) {
+    std::string last_flag;
     for (std::size_t i = 0; i < argv.size(); ++i) {
       const std::string& a = argv[i];
       if (a.size() > 2 && a.compare(0, 2, "--") == 0) {
         const std::string name = a.substr(2);
         if (flags.count(name)) {
           flags_.insert(name);
+          last_flag = name;
+          continue;
         } else if (valued.count(name)) {
           if (i + 1 >= argv.size()) throw usage_error("option --" + name + " needs a value");
           values_[name] = argv[++i];
         } else {
           throw usage_error("unknown option " + a);
         }
+      } else if (a.size() > 1 && a[0] == '-' && a[1] != '-' && a[1] != '.' && !(a[1] >= '0' && a[1] <= '9')) {
+        // "-K 8" would otherwise become two scan names.
+        throw usage_error("unknown option " + a + " (options start with two dashes: -" + a + ")");
       } else {
         positional_.push_back(a);
+        after_flag_.push_back(last_flag);
       }
+      last_flag.clear();
     }
   }
 
   const std::vector<std::string>& positional() const { return positional_; }
+
+  /// "found N: 'a' 'b' 'c'", plus a hint when a positional follows a flag
+  /// (e.g. `register A B --json out.json`, where --json takes no value).
+  std::string describe_positional() const {
+    std::string out = "found " + std::to_string(positional_.size());
+    for (const std::string& p : positional_) out += " '" + p + "'";
+    for (std::size_t i = 0; i < positional_.size(); ++i) {
+      if (!after_flag_[i].empty()) {
+        out += " ('" + positional_[i] + "' follows --" + after_flag_[i] + ", which takes no value here)";
+        break;
+      }
+    }
+    return out;
+  }
   bool flag(const std::string& name) const { return flags_.count(name) > 0; }
   bool has(const std::string& name) const { return values_.count(name) > 0; }
 
@@ -86,6 +108,7 @@ class Args {
 
  private:
   std::vector<std::string> positional_;
+  std::vector<std::string> after_flag_;  // the flag just before each positional, or ""
   std::map<std::string, std::string> values_;
   std::set<std::string> flags_;
 };

@@ -3,6 +3,7 @@
 // options, and the list of pairs to evaluate or dump.
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 #include <set>
 #include <sstream>
 #include <fstream>
@@ -11,12 +12,17 @@
 
 #include <eadreg/io/kitti_dataset.hpp>
 #include <eadreg/io/point_cloud_file.hpp>
+#include <eadreg/nn/weights_file.hpp>
 #include <eadreg/pipeline/model.hpp>
 #include <eadreg/pipeline/presets.hpp>
 
 #include "args.hpp"
 
 namespace eadreg::cli {
+
+/// How every subcommand reads scans: NaN points are dropped (and counted)
+/// where the format allows them (PCD), an error elsewhere.
+constexpr io::NonFinite kScanPolicy = io::NonFinite::drop_where_allowed;
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
@@ -31,13 +37,55 @@ inline const std::set<std::string>& pipeline_flags() {
 /// --weights, else $EADREG_MODEL, else the model next to the binary's
 /// install prefix, else the source tree's models/ (for a build tree).
 inline std::string resolve_model_path(const Args& args) {
-  if (args.has("weights")) return args.get("weights", "");
-  if (const char* env = std::getenv("EADREG_MODEL")) return env;
+  if (args.has("weights")) {
+    const std::string path = args.get("weights", "");
+    if (path.empty()) throw usage_error("--weights: expected a weights file (.eadw), found an empty name");
+    return path;
+  }
+  if (const char* env = std::getenv("EADREG_MODEL")) {
+    if (*env == '\0') throw usage_error("EADREG_MODEL is set but empty: set it to a weights file (.eadw) or unset it");
+    return env;
+  }
   for (const std::string& candidate : {std::string(EADREG_INSTALLED_MODEL), std::string(EADREG_SOURCE_MODEL)}) {
     if (std::ifstream(candidate).good()) return candidate;
   }
   throw usage_error("no model found: pass --weights FILE or set EADREG_MODEL (looked in " +
                     std::string(EADREG_INSTALLED_MODEL) + " and " + std::string(EADREG_SOURCE_MODEL) + ")");
+}
+
+/// Loads a weights file; every failure is an eadreg::error naming the path
+/// (only regular files are read: a directory or /dev/zero is refused).
+inline std::shared_ptr<const Model> load_model(const std::string& path) {
+  const std::string bytes = io::read_regular_file(path);
+  return Model::from_weights(WeightsFile::parse(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size(), path));
+}
+
+/// The options' own checks (Pipeline::check_options), which need the model,
+/// as command-line errors; called before any scan is read.
+template <class P>
+void check_pipeline_options(const P& pipeline) {
+  try {
+    pipeline.check_options();
+  } catch (const invalid_argument& e) {
+    std::string what = e.what();
+    if (what.rfind("Pipeline: ", 0) == 0) what = what.substr(10);
+    throw usage_error(what);
+  }
+}
+
+/// FPFH radii beyond this (m) take seconds to minutes per scan; a warning says so.
+constexpr double kSlowRadiusM = 5.0;
+
+/// --radius R (FPFH, m), with a warning when R makes FPFH slow.
+inline float radius_option(const Args& args) {
+  const double radius = args.real("radius", 2.0, 0.05, 100.0);
+  if (radius > kSlowRadiusM) {
+    std::fprintf(stderr,
+                 "eadreg: warning: --radius %g m: FPFH gathers every point within the radius, which takes seconds "
+                 "to minutes per scan beyond %g m (the default preset uses 2 m)\n",
+                 radius, kSlowRadiusM);
+  }
+  return static_cast<float>(radius);
 }
 
 /// "256,512,1024" -> {256, 512, 1024}: superpoints per level, coarse first.
@@ -79,7 +127,7 @@ inline PipelineOptions pipeline_options(const Args& args) {
   o.gmm_components = static_cast<int>(args.integer("clusters", 8, 1, 256));
   o.seed = static_cast<std::uint64_t>(args.integer("seed", 0, 0, (1LL << 62)));
   if (args.has("levels")) o.levels = parse_levels(args.get("levels", ""));
-  if (args.has("radius")) o.descriptor_radii = {static_cast<float>(args.real("radius", 1.2, 0.05, 100.0))};
+  if (args.has("radius")) o.descriptor_radii = {radius_option(args)};
   o.only_coarse = args.flag("only-coarse");
   o.use_gmm = !args.flag("no-gmm");
   if (args.flag("no-ground-mask")) o.mask_ground = false;
@@ -104,6 +152,7 @@ struct PairJob {
   std::size_t source = 0, target = 0;
   std::string source_path, target_path;
   Transform T_target_source = Transform::Identity();
+  std::string error;  ///< non-empty when a scan is missing: eval records it for the pair
 };
 
 /// DIR/NNNNNN.bin, .ply or .pcd, whichever exists.
@@ -128,12 +177,19 @@ inline std::vector<PairJob> pair_jobs(const Args& args) {
     std::vector<io::FramePair> listed;
     if (std::ifstream(seq.pair_list_path()).good()) listed = io::read_pair_list(seq.pair_list_path());
     for (const io::FramePair& p : seq.pairs(interval, listed)) {
-      jobs.push_back({p.source, p.target, seq.scan_path(p.source), seq.scan_path(p.target), p.T_target_source});
+      jobs.push_back({p.source, p.target, seq.scan_path(p.source), seq.scan_path(p.target), p.T_target_source, ""});
     }
   } else if (args.has("pairs")) {
     const std::string dir = args.require("scans");
     for (const io::FramePair& p : io::read_pair_list(args.get("pairs", ""))) {
-      jobs.push_back({p.source, p.target, find_scan(dir, p.source), find_scan(dir, p.target), p.T_target_source});
+      PairJob job{p.source, p.target, "", "", p.T_target_source, ""};
+      try {
+        job.source_path = find_scan(dir, p.source);
+        job.target_path = find_scan(dir, p.target);
+      } catch (const io_error& e) {
+        job.error = e.what();
+      }
+      jobs.push_back(std::move(job));
     }
   } else {
     throw usage_error("give the pairs with --kitti ROOT --seq SS [--interval N], or --pairs FILE --scans DIR");

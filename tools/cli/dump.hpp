@@ -62,7 +62,7 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
 
   PipelineOptions options;
   options.gmm_components = static_cast<int>(args.integer("clusters", 8, 1, 256));
-  if (args.has("radius")) options.descriptor_radii = {static_cast<float>(args.real("radius", 1.2, 0.05, 100.0))};
+  if (args.has("radius")) options.descriptor_radii = {radius_option(args)};
   // The coarse masks are the pipeline's: BGMM (eq. 2) and, unless
   // --no-ground-mask, not on the ground (features/ground.hpp).
   options.mask_ground = !args.flag("no-ground-mask");
@@ -87,8 +87,9 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
   std::mt19937_64 rng(seed);
   std::size_t written = 0, skipped = 0;
   for (const PairJob& job : jobs) {
-    const auto source = io::read_point_cloud(job.source_path);
-    const auto target = io::read_point_cloud(job.target_path);
+    if (!job.error.empty()) throw io_error(job.error);
+    const auto source = io::read_point_cloud(job.source_path, kScanPolicy);
+    const auto target = io::read_point_cloud(job.target_path, kScanPolicy);
     for (int copy = 0; copy < copies; ++copy) {
       // Rotating the source about its sensor origin keeps the scan physically
       // valid; the ground truth absorbs the inverse rotation.

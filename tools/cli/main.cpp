@@ -2,7 +2,11 @@
 // Exit codes: 0 success, 1 runtime failure (bad file, failed registration in
 // `register`), 2 bad command line.
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
+#include <csignal>
+#include <limits>
+#include <memory>
 #include <cstdio>
 #include <iostream>
 #include <map>
@@ -24,23 +28,40 @@ namespace {
 using eadreg::cli::Args;
 using eadreg::cli::usage_error;
 
-const char* kUsage =
-    "usage:\n"
+const char* kRegisterUsage =
     "  eadreg register SRC TGT [--weights F] [--threads N] [--json] [pipeline options]\n"
+    "              (--json prints one JSON object on standard output; exit 0 only when the status is ok)\n";
+const char* kEvalUsage =
     "  eadreg eval (--kitti ROOT --seq SS [--interval 10] | --pairs FILE --scans DIR)\n"
-    "              [--weights F] [--threads N] [--only-coarse] [--no-gmm] [--no-ground-mask] [--K n] [--steps S]\n"
-    "              [--clusters J] [--preset kitti|paper] [--limit N] [--json OUT]\n"
+    "              [--weights F] [--threads N] [--limit N (0: all pairs)] [--json OUT] [pipeline options]\n"
+    "              (a pair whose scans cannot be read is reported and skipped; exit 1 at the end if any was)\n";
+const char* kDumpUsage =
     "  eadreg dump (--kitti ROOT --seq SS [--interval 10] | --pairs FILE --scans DIR) --out DIR\n"
     "              [--levels 256,512,1024] [--copies N] [--augment-yaw DEG] [--augment-tilt DEG] [--seed S]\n"
-    "              [--radius R] [--bgmm-distance mean|bhattacharyya] [--no-ground-mask] [--ground-band M]\n"
-    "pipeline options: --preset kitti|paper --K n --fine-K n --steps S --clusters J --levels 256,512,1024\n"
-    "                  --radius R (FPFH, m) --only-coarse --no-gmm --no-ground-mask --ground-band M\n"
+    "              [--radius R] [--bgmm-distance mean|bhattacharyya] [--no-ground-mask] [--ground-band M]\n";
+const char* kViewUsage =
+    "  eadreg view SRC TGT --out FILE.png|svg [--T F] [--gt F] [--weights F] [--correspondences N]\n"
+    "              [--correct-within M] [pipeline options]   (T files: 12 or 16 numbers, row-major)\n";
+const char* kPipelineUsage =
+    "pipeline options: --preset kitti|paper --K n --fine-K n --steps S --clusters J --levels 1024,1024\n"
+    "                  --radius R (FPFH, m; slow beyond 5) --only-coarse --no-gmm --no-ground-mask --ground-band M\n"
     "                  --cliques N (coarse answers found) --hypotheses N (of them refined)\n"
     "                  --support-gate M (ranking them) --icp-normal-radius R --icp-normal-neighbours N\n"
     "                  --min-consistent N --retry-K n (0: no retry) --seed S\n"
-    "  eadreg view SRC TGT --out FILE.png|svg [--T F] [--gt F] [--weights F] [--correspondences N]\n"
-    "              [--correct-within M] [pipeline options]   (T files: 12 or 16 numbers, row-major)\n"
-    "scans: KITTI .bin, .ply or .pcd\n";
+    "scans: KITTI .bin, .ply or .pcd (NaN points of a PCD are dropped and counted)\n"
+    "model: --weights F, else $EADREG_MODEL, else the installed or source-tree models/eadreg.eadw\n";
+
+std::string usage() {
+  return std::string("usage:\n") + kRegisterUsage + kEvalUsage + kDumpUsage + kViewUsage + kPipelineUsage;
+}
+
+/// `eadreg CMD --help`: the command's usage on stdout, exit 0.
+int print_usage(const char* command_usage, bool pipeline) {
+  std::printf("usage:\n%s%s", command_usage, pipeline ? kPipelineUsage : "");
+  return 0;
+}
+
+using eadreg::cli::kScanPolicy;
 
 std::set<std::string> with(std::set<std::string> a, const std::set<std::string>& b) {
   a.insert(b.begin(), b.end());
@@ -51,9 +72,11 @@ void print_transform(const eadreg::Transform& T) {
   for (int r = 0; r < 4; ++r) std::printf("  % .9f % .9f % .9f % .9f\n", T(r, 0), T(r, 1), T(r, 2), T(r, 3));
 }
 
-void write_result_json(eadreg::cli::JsonWriter& j, const eadreg::RegistrationResult& r) {
+void write_result_json(eadreg::cli::JsonWriter& j, const eadreg::RegistrationResult& r, std::size_t source_dropped,
+                       std::size_t target_dropped) {
   j.begin_object();
   j.field("status", eadreg::to_string(r.status)).field("message", r.message);
+  j.field("source_dropped_non_finite", source_dropped).field("target_dropped_non_finite", target_dropped);
   j.key("T_target_source").begin_array();
   for (int i = 0; i < 4; ++i)
     for (int c = 0; c < 4; ++c) j.value(r.T_target_source(i, c));
@@ -66,16 +89,41 @@ void write_result_json(eadreg::cli::JsonWriter& j, const eadreg::RegistrationRes
   j.end_object().end_object();
 }
 
+/// Throws io_error with the OS's reason when standard output could not be
+/// written (a full disk, /dev/full, a closed pipe): output is never lost silently.
+void finish_stdout() {
+  errno = 0;
+  const bool flushed = std::fflush(stdout) == 0;
+  if (!flushed || std::ferror(stdout)) {
+    throw eadreg::io_error("cannot write to standard output: " + eadreg::io::detail::os_reason());
+  }
+}
+
+/// "N non-finite points dropped" lines for scans that had any (PCD padding).
+void report_dropped(const std::string& path, const eadreg::io::Scan& scan) {
+  if (scan.dropped_non_finite > 0) {
+    std::fprintf(stderr, "eadreg: %s: %zu points with NaN/Inf coordinates dropped (%lld kept)\n", path.c_str(),
+                 scan.dropped_non_finite, static_cast<long long>(scan.xyz.cols()));
+  }
+}
+
 int cmd_register(const std::vector<std::string>& argv) {
   const Args args(argv, eadreg::cli::pipeline_valued_options(), with(eadreg::cli::pipeline_flags(), {"json"}));
-  if (args.positional().size() != 2) throw usage_error("register needs exactly two scans, SRC and TGT");
-  const auto source = eadreg::io::read_point_cloud(args.positional()[0]);
-  const auto target = eadreg::io::read_point_cloud(args.positional()[1]);
-  const auto model = eadreg::Model::load(eadreg::cli::resolve_model_path(args));
-  const eadreg::RegistrationResult r = eadreg::align(source.xyz, target.xyz, {model, eadreg::cli::pipeline_options(args)});
+  if (args.positional().size() != 2) {
+    throw usage_error("register needs exactly two scans, SRC and TGT; " + args.describe_positional());
+  }
+  // Every option is checked before a scan is read.
+  const eadreg::PipelineOptions options = eadreg::cli::pipeline_options(args);
+  const eadreg::Pipeline<> pipeline(eadreg::cli::load_model(eadreg::cli::resolve_model_path(args)), options);
+  eadreg::cli::check_pipeline_options(pipeline);
+  const auto source = eadreg::io::read_point_cloud(args.positional()[0], kScanPolicy);
+  const auto target = eadreg::io::read_point_cloud(args.positional()[1], kScanPolicy);
+  report_dropped(args.positional()[0], source);
+  report_dropped(args.positional()[1], target);
+  const eadreg::RegistrationResult r = pipeline.register_pair(source.xyz, target.xyz);
   if (args.flag("json")) {
     eadreg::cli::JsonWriter j;
-    write_result_json(j, r);
+    write_result_json(j, r, source.dropped_non_finite, target.dropped_non_finite);
     std::printf("%s\n", j.str().c_str());
   } else {
     std::printf("status: %s%s%s\n", eadreg::to_string(r.status), r.message.empty() ? "" : " - ", r.message.c_str());
@@ -83,11 +131,16 @@ int cmd_register(const std::vector<std::string>& argv) {
     print_transform(r.T_target_source);
     std::printf("confidence: coarse %.3f, fine %.3f; inlier ratio %.3f, off the ground %.3f (coarse K %d, answer %d)\n",
                 r.coarse_confidence, r.fine_confidence, r.inlier_ratio, r.structure_ratio, r.coarse_k, r.coarse_hypothesis);
+    if (source.dropped_non_finite + target.dropped_non_finite > 0) {
+      std::printf("dropped non-finite points: source %zu, target %zu\n", source.dropped_non_finite,
+                  target.dropped_non_finite);
+    }
     std::printf("time: %.1f ms (", r.total_ms);
     for (std::size_t i = 0; i < r.stage_times.size(); ++i)
       std::printf("%s%s %.1f", i ? ", " : "", r.stage_times[i].stage.c_str(), r.stage_times[i].ms);
     std::printf(")\n");
   }
+  finish_stdout();
   return r.ok() ? 0 : 1;
 }
 
@@ -98,43 +151,114 @@ double median(std::vector<double> v) {
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
+/// An output file opened before the work, so that a bad path fails at once;
+/// every write and the close are checked and report the OS's reason.
+class OutputFile {
+ public:
+  explicit OutputFile(std::string path) : path_(std::move(path)) {
+    errno = 0;
+    file_ = std::fopen(path_.c_str(), "w");
+    if (file_ == nullptr) throw eadreg::io_error(path_ + ": cannot open for writing: " + eadreg::io::detail::os_reason());
+  }
+  OutputFile(const OutputFile&) = delete;
+  OutputFile& operator=(const OutputFile&) = delete;
+  ~OutputFile() {
+    if (file_ != nullptr) std::fclose(file_);
+  }
+  void write_and_close(const std::string& text) {
+    errno = 0;
+    const bool written = std::fwrite(text.data(), 1, text.size(), file_) == text.size();
+    const bool flushed = written && std::fflush(file_) == 0;
+    const std::string reason = eadreg::io::detail::os_reason();
+    errno = 0;
+    const bool closed = std::fclose(file_) == 0;
+    file_ = nullptr;
+    if (!written || !flushed) throw eadreg::io_error(path_ + ": write failed: " + reason);
+    if (!closed) throw eadreg::io_error(path_ + ": write failed on close: " + eadreg::io::detail::os_reason());
+  }
+
+ private:
+  std::string path_;
+  std::FILE* file_ = nullptr;
+};
+
+/// One pair of `eval`: its result, or the error that stopped it.
+struct EvalOutcome {
+  eadreg::RegistrationResult result;
+  eadreg::PairMetrics metrics;
+  std::size_t dropped_non_finite = 0;
+  std::string error;  ///< non-empty: the pair could not be registered
+};
+
 int cmd_eval(const std::vector<std::string>& argv) {
   const Args args(argv, with(eadreg::cli::pipeline_valued_options(), {"kitti", "seq", "interval", "pairs", "scans", "json", "limit"}),
                   eadreg::cli::pipeline_flags());
   if (!args.positional().empty()) throw usage_error("eval takes no positional argument, found '" + args.positional()[0] + "'");
-  std::vector<eadreg::cli::PairJob> jobs = eadreg::cli::pair_jobs(args);
+  // Options first, then the output, then the model and the pair list.
   const auto limit = static_cast<std::size_t>(args.integer("limit", 0, 0, 1 << 30));
+  const eadreg::PipelineOptions options = eadreg::cli::pipeline_options(args);
+  std::unique_ptr<OutputFile> json_out;
+  if (args.has("json")) json_out = std::make_unique<OutputFile>(args.get("json", ""));
+  const eadreg::Pipeline<> pipeline(eadreg::cli::load_model(eadreg::cli::resolve_model_path(args)), options);
+  eadreg::cli::check_pipeline_options(pipeline);
+  std::vector<eadreg::cli::PairJob> jobs = eadreg::cli::pair_jobs(args);
   if (limit > 0 && jobs.size() > limit) jobs.resize(limit);
-  const auto model = eadreg::Model::load(eadreg::cli::resolve_model_path(args));
-  const eadreg::Pipeline<> pipeline(model, eadreg::cli::pipeline_options(args));
 
-  std::vector<eadreg::PairMetrics> metrics;
-  std::vector<eadreg::RegistrationResult> results;
+  std::vector<EvalOutcome> outcomes;
+  std::vector<eadreg::PairMetrics> metrics;  // of the registered pairs
   std::map<std::string, std::vector<double>> stage_ms;
   eadreg::cli::Progress progress(jobs.size());
   for (const auto& job : jobs) {
-    const auto source = eadreg::io::read_point_cloud(job.source_path);
-    const auto target = eadreg::io::read_point_cloud(job.target_path);
-    eadreg::RegistrationResult r = pipeline.register_pair(source.xyz, target.xyz);
-    eadreg::PairMetrics m = eadreg::evaluate_pair(r.T_target_source, job.T_target_source);
-    m.time_ms = r.total_ms;
-    for (const auto& s : r.stage_times) stage_ms[s.stage].push_back(s.ms);
-    metrics.push_back(m);
-    results.push_back(std::move(r));
+    EvalOutcome o;
+    // A pair that cannot be read or registered is recorded, not fatal.
+    try {
+      if (!job.error.empty()) throw eadreg::io_error(job.error);
+      const auto source = eadreg::io::read_point_cloud(job.source_path, kScanPolicy);
+      const auto target = eadreg::io::read_point_cloud(job.target_path, kScanPolicy);
+      o.dropped_non_finite = source.dropped_non_finite + target.dropped_non_finite;
+      o.result = pipeline.register_pair(source.xyz, target.xyz);
+      o.metrics = eadreg::evaluate_pair(o.result.T_target_source, job.T_target_source);
+      o.metrics.time_ms = o.result.total_ms;
+      for (const auto& st : o.result.stage_times) stage_ms[st.stage].push_back(st.ms);
+      metrics.push_back(o.metrics);
+    } catch (const eadreg::error& e) {
+      o.error = e.what();
+      std::fprintf(stderr, "eadreg: pair %zu -> %zu: %s\n", job.source, job.target, e.what());
+    }
+    outcomes.push_back(std::move(o));
     progress.advance();
   }
   progress.finish();
-  const eadreg::MetricsSummary s = eadreg::summarize(metrics);
+  const std::size_t errors = jobs.size() - metrics.size();
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  eadreg::MetricsSummary s;
+  if (!metrics.empty()) {
+    s = eadreg::summarize(metrics);
+  } else {
+    s.rte_mean_m = s.rte_std_m = s.rre_mean_deg = s.rre_std_deg = s.time_median_ms = s.time_mean_ms = nan;
+  }
+  // Recall over every pair: one that could not be read is a failure.
+  s.pairs = jobs.size();
+  s.recall = static_cast<double>(s.successes) / static_cast<double>(jobs.size());
   std::printf("%-10s | %-16s | %-16s | %-7s | %s\n", "pairs", "RTE (m)", "RRE (deg)", "Recall", "Time (ms, median)");
-  std::printf("%-10zu | %.3f +- %.3f   | %.3f +- %.3f   | %5.1f%% | %.1f\n", metrics.size(), s.rte_mean_m, s.rte_std_m,
+  std::printf("%-10zu | %.3f +- %.3f   | %.3f +- %.3f   | %5.1f%% | %.1f\n", jobs.size(), s.rte_mean_m, s.rte_std_m,
               s.rre_mean_deg, s.rre_std_deg, 100.0 * s.recall, s.time_median_ms);
   std::printf("stage medians (ms):");
   for (const auto& [name, v] : stage_ms) std::printf(" %s %.1f", name.c_str(), median(v));
   std::printf("\n");
-  if (args.has("json")) {
+  if (errors > 0) {
+    std::printf("errors: %zu of %zu pairs could not be registered (counted as failures):\n", errors, jobs.size());
+    for (std::size_t i = 0; i < jobs.size(); ++i) {
+      if (!outcomes[i].error.empty()) {
+        std::printf("  %zu -> %zu: %s\n", jobs[i].source, jobs[i].target, outcomes[i].error.c_str());
+      }
+    }
+  }
+  if (json_out) {
     eadreg::cli::JsonWriter j;
     j.begin_object();
-    j.field("pairs", metrics.size()).field("succeeded", s.successes).field("recall", s.recall);
+    j.field("pairs", jobs.size()).field("succeeded", s.successes).field("recall", s.recall);
+    j.field("errors", errors);
     j.field("rte_mean_m", s.rte_mean_m).field("rte_std_m", s.rte_std_m);
     j.field("rre_mean_deg", s.rre_mean_deg).field("rre_std_deg", s.rre_std_deg);
     j.field("time_median_ms", s.time_median_ms).field("time_mean_ms", s.time_mean_ms);
@@ -143,41 +267,49 @@ int cmd_eval(const std::vector<std::string>& argv) {
     j.end_object();
     j.key("per_pair").begin_array();
     for (std::size_t i = 0; i < jobs.size(); ++i) {
+      const EvalOutcome& o = outcomes[i];
       j.begin_object().field("src", jobs[i].source).field("dst", jobs[i].target);
-      j.field("rte_m", metrics[i].rte_m).field("rre_deg", metrics[i].rre_deg).field("ms", metrics[i].time_ms);
-      j.field("status", eadreg::to_string(results[i].status)).field("coarse_k", results[i].coarse_k);
-      j.field("coarse_hypothesis", results[i].coarse_hypothesis);
-      j.field("inlier_ratio", results[i].inlier_ratio).field("structure_ratio", results[i].structure_ratio);
-      j.field("weak_direction_support", results[i].weak_direction_support);
-      j.field("success", metrics[i].success).end_object();
+      if (!o.error.empty()) {
+        j.field("status", "error").field("error", o.error).field("success", false).end_object();
+        continue;
+      }
+      j.field("rte_m", o.metrics.rte_m).field("rre_deg", o.metrics.rre_deg).field("ms", o.metrics.time_ms);
+      j.field("status", eadreg::to_string(o.result.status)).field("coarse_k", o.result.coarse_k);
+      j.field("coarse_hypothesis", o.result.coarse_hypothesis);
+      j.field("inlier_ratio", o.result.inlier_ratio).field("structure_ratio", o.result.structure_ratio);
+      j.field("weak_direction_support", o.result.weak_direction_support);
+      j.field("dropped_non_finite", o.dropped_non_finite);
+      j.field("success", o.metrics.success).end_object();
     }
     j.end_array().end_object();
-    const std::string path = args.get("json", "");
-    std::FILE* f = std::fopen(path.c_str(), "w");
-    if (!f) throw eadreg::io_error(path + ": cannot open for writing");
-    std::fprintf(f, "%s\n", j.str().c_str());
-    std::fclose(f);
+    json_out->write_and_close(j.str() + "\n");
   }
-  return 0;
+  finish_stdout();
+  return errors == 0 ? 0 : 1;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
+  // A file-size limit then fails the write (EFBIG, reported) instead of
+  // killing the process with a truncated output.
+  std::signal(SIGXFSZ, SIG_IGN);
   std::vector<std::string> rest(argv + std::min(argc, 2), argv + argc);
   const std::string command = argc > 1 ? argv[1] : "";
+  const bool help = std::find_if(rest.begin(), rest.end(), [](const std::string& a) { return a == "--help" || a == "-h"; }) != rest.end();
   try {
-    if (command == "register") return cmd_register(rest);
-    if (command == "eval") return cmd_eval(rest);
-    if (command == "dump") return eadreg::cli::cmd_dump(rest);
-    if (command == "view") return eadreg::cli::cmd_view(rest);
+    if (command == "register") return help ? print_usage(kRegisterUsage, true) : cmd_register(rest);
+    if (command == "eval") return help ? print_usage(kEvalUsage, true) : cmd_eval(rest);
+    if (command == "dump") return help ? print_usage(kDumpUsage, false) : eadreg::cli::cmd_dump(rest);
+    if (command == "view") return help ? print_usage(kViewUsage, true) : eadreg::cli::cmd_view(rest);
     if (command == "-h" || command == "--help" || command == "help") {
-      std::printf("%s", kUsage);
+      std::printf("%s", usage().c_str());
+      finish_stdout();
       return 0;
     }
     throw usage_error(command.empty() ? "no command given" : "unknown command '" + command + "'");
   } catch (const usage_error& e) {
-    std::fprintf(stderr, "eadreg: %s\n%s", e.what(), kUsage);
+    std::fprintf(stderr, "eadreg: %s\n%s", e.what(), usage().c_str());
     return 2;
   } catch (const eadreg::error& e) {
     std::fprintf(stderr, "eadreg: %s\n", e.what());

@@ -489,7 +489,9 @@ inline int cmd_view(const std::vector<std::string>& argv) {
   std::set<std::string> valued = pipeline_valued_options();
   valued.insert({"T", "gt", "out", "correspondences", "correct-within"});
   const Args args(argv, valued, pipeline_flags());
-  if (args.positional().size() != 2) throw usage_error("view needs exactly two scans, SRC and TGT");
+  if (args.positional().size() != 2) {
+    throw usage_error("view needs exactly two scans, SRC and TGT; " + args.describe_positional());
+  }
   const std::string out = args.require("out");
   const std::string extension = io::detail::lower_extension(out);
   if (extension != ".png" && extension != ".svg") {
@@ -499,12 +501,15 @@ inline int cmd_view(const std::vector<std::string>& argv) {
   const double correct_within_m = args.real("correct-within", 1.0, 1e-3, 1000.0);
   const PipelineOptions options = pipeline_options(args);  // validated even with --T
   std::optional<Pipeline<>> pipeline;
-  if (!args.has("T")) pipeline.emplace(Model::load(resolve_model_path(args)), options);
+  if (!args.has("T")) {
+    pipeline.emplace(load_model(resolve_model_path(args)), options);
+    check_pipeline_options(*pipeline);
+  }
   else if (args.has("weights")) std::fprintf(stderr, "eadreg view: --weights is not used with --T\n");
 
   const std::string source_path = args.positional()[0], target_path = args.positional()[1];
-  const io::Scan source = io::read_point_cloud(source_path);
-  const io::Scan target = io::read_point_cloud(target_path);
+  const io::Scan source = io::read_point_cloud(source_path, kScanPolicy);
+  const io::Scan target = io::read_point_cloud(target_path, kScanPolicy);
   if (source.xyz.cols() == 0 || target.xyz.cols() == 0) {
     throw invalid_argument("view: " + (source.xyz.cols() == 0 ? source_path : target_path) + " holds no points");
   }

@@ -3,6 +3,7 @@
 // (locale independent, overflow checked), a whitespace tokenizer that keeps
 // line numbers for error messages, little-endian loads, and overflow-safe
 // size arithmetic. Everything here is internal (namespace io::detail).
+#include <cerrno>
 #include <charconv>
 #include <cmath>
 #include <cstddef>
@@ -22,42 +23,75 @@ namespace io {
 
 /// What a reader does with a point whose coordinates are NaN or infinite.
 /// Registration must never see such points, so the default is to reject the
-/// file; `drop` removes those points (e.g. the NaN padding of organized PCDs)
-/// and counts them in Scan::dropped_non_finite.
-enum class NonFinite { reject, drop };
+/// file; `drop` removes those points in any format and counts them in
+/// Scan::dropped_non_finite; `drop_where_allowed` drops them only where the
+/// format allows invalid points (PCD: PCL writes NaN for the missing returns
+/// of organized clouds, is_dense false) and rejects them in .bin and PLY.
+enum class NonFinite { reject, drop, drop_where_allowed };
 
 namespace detail {
 
-/// Reads a whole file into memory; io_error when it cannot be opened or read
-/// (a directory, say). Regular files are read in one go; others (pipes) in chunks.
+/// The OS's reason for the last failed call (errno), for error messages.
+inline std::string os_reason() {
+  const int e = errno;
+  return e != 0 ? std::string(std::strerror(e)) : std::string("unknown error");
+}
+
+/// What a non-regular file is, for error messages.
+inline std::string file_kind(std::filesystem::file_type type) {
+  switch (type) {
+    case std::filesystem::file_type::directory: return "a directory";
+    case std::filesystem::file_type::character: return "a character device";
+    case std::filesystem::file_type::block: return "a block device";
+    case std::filesystem::file_type::fifo: return "a FIFO (named pipe)";
+    case std::filesystem::file_type::socket: return "a socket";
+    default: return "not a regular file";
+  }
+}
+
+/// Reads a whole regular file (symlinks followed) into memory. io_error
+/// naming the path when it is missing, not a regular file (a directory, a
+/// device such as /dev/zero, a FIFO: these are never opened, so nothing
+/// blocks or reads without end), or cannot be read. At most the size the
+/// file system reports is read.
 inline std::string read_file_bytes(const std::string& path) {
   std::error_code ec;
   const std::filesystem::file_status status = std::filesystem::status(path, ec);
-  if (std::filesystem::is_directory(status)) throw io_error(path + ": is a directory, expected a file");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw io_error(path + ": cannot open file for reading");
-  std::string bytes;
-  if (std::filesystem::is_regular_file(status)) {
-    const std::uintmax_t size = std::filesystem::file_size(path, ec);
-    if (ec) throw io_error(path + ": cannot determine file size: " + ec.message());
-    if (size > bytes.max_size()) throw io_error(path + ": file too large to read into memory");
-    bytes.resize(static_cast<std::size_t>(size));
-    if (size > 0 && !in.read(&bytes[0], static_cast<std::streamsize>(size))) throw io_error(path + ": read failed");
-    return bytes;
+  if (status.type() == std::filesystem::file_type::not_found) {
+    throw io_error(path + ": cannot open file for reading: No such file or directory");
   }
-  char chunk[65536];
-  while (in.read(chunk, sizeof(chunk)) || in.gcount() > 0) bytes.append(chunk, static_cast<std::size_t>(in.gcount()));
-  if (in.bad()) throw io_error(path + ": read failed");
+  if (ec) throw io_error(path + ": cannot open file for reading: " + ec.message());
+  if (!std::filesystem::is_regular_file(status)) {
+    throw io_error(path + ": is " + file_kind(status.type()) + ", expected a regular file");
+  }
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  if (ec) throw io_error(path + ": cannot determine file size: " + ec.message());
+  std::string bytes;
+  if (size > bytes.max_size()) throw io_error(path + ": file too large to read into memory");
+  errno = 0;
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw io_error(path + ": cannot open file for reading: " + os_reason());
+  bytes.resize(static_cast<std::size_t>(size));
+  if (size > 0 && !in.read(&bytes[0], static_cast<std::streamsize>(size))) {
+    // Shrunk since file_size (or a read error): what was read is not the file.
+    throw io_error(path + ": read failed after " + std::to_string(in.gcount()) + " of " + std::to_string(size) +
+                   " bytes" + (in.bad() ? ": " + os_reason() : std::string(" (the file shrank while read)")));
+  }
   return bytes;
 }
 
-/// Writes bytes to a file, replacing it; io_error on any failure.
+/// Writes bytes to a file, replacing it; io_error with the OS's reason on any
+/// failure (open, write, flush or close).
 inline void write_file_bytes(const std::string& path, const std::string& bytes) {
+  errno = 0;
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) throw io_error(path + ": cannot open file for writing");
+  if (!out) throw io_error(path + ": cannot open file for writing: " + os_reason());
+  errno = 0;
   out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
   out.flush();
-  if (!out) throw io_error(path + ": write failed");
+  if (!out) throw io_error(path + ": write failed: " + os_reason());
+  out.close();
+  if (!out) throw io_error(path + ": write failed on close: " + os_reason());
 }
 
 /// Shows a token in an error message, shortened and with control bytes escaped
@@ -259,5 +293,10 @@ void store_le(std::string& out, T value) {
 constexpr std::uint64_t kMaxPoints = static_cast<std::uint64_t>(std::numeric_limits<int>::max());
 
 }  // namespace detail
+
+/// The bytes of a regular file (for formats read elsewhere, e.g. weights);
+/// io_error naming the path otherwise (detail::read_file_bytes).
+inline std::string read_regular_file(const std::string& path) { return detail::read_file_bytes(path); }
+
 }  // namespace io
 }  // namespace eadreg

@@ -246,7 +246,9 @@ inline PcdHeader parse_pcd_header(const char* data, std::size_t size, const std:
 /// Parses a PCD image held in memory; `name` is used in error messages.
 /// format_error for a malformed or inconsistent header, x y z missing or not
 /// float/double, truncated or corrupt data, no points, or NaN/Inf values
-/// (unless `policy` is NonFinite::drop, e.g. for organized clouds).
+/// (unless `policy` is NonFinite::drop or drop_where_allowed: PCD allows
+/// invalid points, e.g. the NaN padding of organized clouds). ASCII data must
+/// hold one point per line with exactly the declared number of values.
 inline Scan parse_pcd(const char* data, std::size_t size, const std::string& name,
                       NonFinite policy = NonFinite::reject) {
   using namespace detail;
@@ -268,6 +270,8 @@ inline Scan parse_pcd(const char* data, std::size_t size, const std::string& nam
     if (slots[s] == nullptr) throw format_error(name + ": FIELDS: expected a field '" + slot_names[s] + "', found none");
   }
   const bool has_intensity = slots[3] != nullptr;
+  // PCD may hold invalid points (NaN), as PCL writes organized clouds.
+  const NonFinite point_policy = policy == NonFinite::drop_where_allowed ? NonFinite::drop : policy;
   if (h.points == 0) throw format_error(name + ": expected at least one point, found POINTS 0");
   const std::size_t n = static_cast<std::size_t>(h.points);
   const unsigned char* bytes = reinterpret_cast<const unsigned char*>(data) + h.data_offset;
@@ -281,20 +285,31 @@ inline Scan parse_pcd(const char* data, std::size_t size, const std::string& nam
                          std::to_string(h.point_values) + " values but only " + std::to_string(remaining) +
                          " bytes of data follow");
     }
-    ScanBuilder builder(name, n, has_intensity, policy);
+    ScanBuilder builder(name, n, has_intensity, point_policy);
     Tokenizer tok(data + h.data_offset, remaining, h.header_lines + 1);
     double v[4] = {0, 0, 0, 0};
+    // One point per line with exactly point_values values: a short or long
+    // row is an error, never a shift of every later point.
+    const auto row_error = [&](std::size_t i, std::size_t line, const std::string& found) {
+      throw format_error(name + ": line " + std::to_string(line) + ": point " + std::to_string(i) + ": expected " +
+                         std::to_string(h.point_values) + " values (one per FIELDS entry and COUNT), found " + found);
+    };
     for (std::size_t i = 0; i < n; ++i) {
+      std::uint64_t read = 0;
+      std::size_t row_line = 0;
       for (const PcdField& f : h.fields) {
         int slot = -1;
         for (int s = 0; s < 4; ++s) slot = slots[s] == &f ? s : slot;
         for (std::uint64_t c = 0; c < f.count; ++c) {
-          const Token t = tok.next();
+          const Token t = read == 0 ? tok.next() : tok.next_on_line();
           double value = 0.0;
-          if (t.empty()) {
+          if (t.empty() && read == 0) {
             throw format_error(name + ": truncated data: point " + std::to_string(i) + ", field '" + f.name +
                                "': expected a number, found end of file");
           }
+          if (read == 0) row_line = t.line;
+          if (t.empty()) row_error(i, row_line, std::to_string(read));
+          ++read;
           if (!parse_real(t.data, t.size, value)) {
             throw format_error(name + ": line " + std::to_string(t.line) + ": point " + std::to_string(i) +
                                ", field '" + f.name + "': expected a number, found " + quote(t.data, t.size));
@@ -302,6 +317,8 @@ inline Scan parse_pcd(const char* data, std::size_t size, const std::string& nam
           if (slot >= 0) v[slot] = value;
         }
       }
+      if (!tok.line_ended()) row_error(i, row_line, "more (next: " + quote(tok.next_on_line().str()) + ")");
+      tok.skip_line();
       builder.add(i, v[0], v[1], v[2], v[3]);
     }
     return builder.finish();
@@ -344,7 +361,7 @@ inline Scan parse_pcd(const char* data, std::size_t size, const std::string& nam
     lzf_decompress(bytes + 8, static_cast<std::size_t>(compressed), decompressed, name);
     body = decompressed.data();
   }
-  ScanBuilder builder(name, n, has_intensity, policy);
+  ScanBuilder builder(name, n, has_intensity, point_policy);
   // Per slot: where point 0's value is and the stride between points.
   std::uint64_t base[4] = {0, 0, 0, 0}, stride[4] = {0, 0, 0, 0};
   for (int s = 0; s < 4; ++s) {

@@ -220,14 +220,32 @@ inline void ply_binary_row(const PlyElement& e, const unsigned char* bytes, std:
 }
 
 /// Reads one ascii row from the tokenizer, storing wanted scalars in `values`.
+/// A row is one line: a value missing from it or one too many is an error
+/// naming the line (never a shift of every later row).
 inline void ply_ascii_row(const PlyElement& e, Tokenizer& tok, std::uint64_t row, double* values,
                           const std::string& name) {
+  bool first = true;
+  std::size_t row_line = 0;
+  std::size_t read = 0;
+  auto next = [&]() {
+    const Token t = first ? tok.next() : tok.next_on_line();
+    if (first && !t.empty()) row_line = t.line;
+    if (!t.empty()) first = false;
+    return t;
+  };
+  auto short_row = [&](const PlyProperty& p, const char* what) {
+    throw format_error(name + ": line " + std::to_string(row_line) + ": element '" + e.name + "' row " +
+                       std::to_string(row) + ", property '" + p.name + "': expected " + what + ", found the end of " +
+                       "the line after " + std::to_string(read) + " values (one row per line)");
+  };
   auto number = [&](const PlyProperty& p, const char* what) {
-    const Token t = tok.next();
+    const Token t = next();
+    if (t.empty() && !first) short_row(p, what);
     if (t.empty()) {
       throw format_error(name + ": truncated data: element '" + e.name + "' row " + std::to_string(row) +
                          ", property '" + p.name + "': expected " + what + ", found end of file");
     }
+    ++read;
     double v = 0.0;
     if (!parse_real(t.data, t.size, v)) {
       throw format_error(name + ": line " + std::to_string(t.line) + ": element '" + e.name + "' row " +
@@ -242,7 +260,9 @@ inline void ply_ascii_row(const PlyElement& e, Tokenizer& tok, std::uint64_t row
       if (p.slot >= 0) values[p.slot] = v;
       continue;
     }
-    const Token t = tok.next();
+    const Token t = next();
+    if (t.empty() && !first) short_row(p, "a list length");
+    ++read;
     std::uint64_t count = 0;
     if (!parse_uint(t.data, t.size, count)) {
       throw format_error(name + ": line " + std::to_string(t.line) + ": element '" + e.name + "' row " +
@@ -252,6 +272,12 @@ inline void ply_ascii_row(const PlyElement& e, Tokenizer& tok, std::uint64_t row
     // Each item consumes a token or throws, so a huge length cannot spin.
     for (std::uint64_t k = 0; k < count; ++k) number(p, "a list item");
   }
+  if (!tok.line_ended()) {
+    throw format_error(name + ": line " + std::to_string(row_line) + ": element '" + e.name + "' row " +
+                       std::to_string(row) + ": expected " + std::to_string(read) + " values, found more (next: " +
+                       quote(tok.next_on_line().str()) + "; one row per line)");
+  }
+  tok.skip_line();
 }
 
 }  // namespace detail

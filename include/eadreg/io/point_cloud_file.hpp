@@ -2,6 +2,8 @@
 // One entry point for every supported cloud file: dispatches on the file
 // extension (.bin = KITTI Velodyne, .ply, .pcd; case-insensitive).
 #include <cctype>
+#include <filesystem>
+#include <system_error>
 #include <string>
 
 #include "eadreg/core/error.hpp"
@@ -26,15 +28,23 @@ inline std::string lower_extension(const std::string& path) {
 
 }  // namespace detail
 
-/// Reads a .bin, .ply or .pcd file. invalid_argument for any other extension;
+/// Reads a .bin, .ply or .pcd file. io_error for a path that is not a
+/// regular file (a directory, say); invalid_argument for any other extension;
 /// io_error / format_error as the format's reader.
 inline Scan read_point_cloud(const std::string& path, NonFinite policy = NonFinite::reject) {
+  std::error_code ec;
+  const std::filesystem::file_status status = std::filesystem::status(path, ec);
+  if (!ec && std::filesystem::exists(status) && !std::filesystem::is_regular_file(status)) {
+    throw io_error(path + ": is " + detail::file_kind(status.type()) +
+                   ", expected a point cloud file (.bin, .ply or .pcd)");
+  }
   const std::string ext = detail::lower_extension(path);
   if (ext == ".bin") return read_kitti_bin(path, policy);
   if (ext == ".ply") return read_ply(path, policy);
   if (ext == ".pcd") return read_pcd(path, policy);
-  throw invalid_argument(path + ": unknown point cloud extension " + (ext.empty() ? std::string("(none)") : "'" + ext + "'") +
-                         ", expected .bin (KITTI), .ply or .pcd");
+  throw invalid_argument(path + (ext.empty() ? std::string(": the file name has no extension")
+                                             : ": unknown point cloud extension '" + ext + "'") +
+                         ", expected .bin (KITTI), .ply or .pcd (the format is chosen by the extension)");
 }
 
 /// Writes a .bin, .ply or .pcd file chosen by extension (binary encodings,

@@ -19,7 +19,8 @@ struct Scan {
   Points3f xyz;
   /// N intensities when the file has an intensity field, else size 0.
   Eigen::VectorXf intensity;
-  /// Points removed because of NaN/Inf values (only with NonFinite::drop).
+  /// Points removed because of NaN/Inf values (NonFinite::drop, or
+  /// drop_where_allowed in a format that allows them).
   std::size_t dropped_non_finite = 0;
 };
 
@@ -36,6 +37,7 @@ class ScanBuilder {
   }
 
   /// Adds point `index` (its position in the file) unless the policy drops it.
+  /// The reader resolves drop_where_allowed first; here it rejects.
   void add(std::size_t index, double x, double y, double z, double intensity = 0.0) {
     const double values[4] = {x, y, z, intensity};
     const char* names[4] = {"x", "y", "z", "intensity"};

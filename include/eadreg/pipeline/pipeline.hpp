@@ -5,6 +5,9 @@
 // K, S, J) are run-time options.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <exception>
 #include <memory>
 #include <numeric>
 #include <random>
@@ -97,10 +100,18 @@ struct PipelineOptions {
   int retry_coarse_k = 16;
   DegeneracyOptions degeneracy{};     ///< shape and normal tests on each preprocessed cloud
   /// When the target's centroid is farther than this from the origin (m),
-  /// both clouds are shifted by it in double before the float stages (UTM
-  /// coordinates) and the answer is shifted back. Scans in a sensor frame are
-  /// never shifted, so the networks see the coordinates they were trained on.
-  double recentre_beyond_m = 1000.0;
+  /// both clouds are shifted by it in double before the float stages (local
+  /// map or UTM frames) and the answer is shifted back. The refinement's
+  /// information test fails from ~150 m on (docs/robustness.md); scans in a
+  /// sensor frame (centroids <= 3.6 m measured) are never shifted, so the
+  /// networks see the coordinates they were trained on.
+  double recentre_beyond_m = 20.0;
+  /// Scene-scale check: a cloud (of at least min_points points) whose largest
+  /// principal standard deviation is below this (m) is not registered
+  /// (Status::degenerate). The metric gates and the model fit outdoor scans
+  /// (>= 11.6 m); scenes of <= 3.6 m gave wrong answers that passed every
+  /// final check (docs/robustness.md). 0 disables.
+  double min_scene_std_m = 6.0;
 };
 
 /// Superpoints of one level with their descriptors and uncertainties.
@@ -132,6 +143,10 @@ struct has_gmm_fitter<T, std::void_t<decltype(std::declval<T&>().fitter.options.
 inline double elapsed_ms(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
 }
+template <class T, class = void>
+struct has_point_count : std::false_type {};
+template <class T>
+struct has_point_count<T, std::void_t<decltype(std::size_t{std::declval<const T&>().point_count})>> : std::true_type {};
 template <class T, class = void>
 struct has_compute_levels : std::false_type {};
 template <class T>
@@ -220,6 +235,10 @@ class Pipeline {
 
   const Model& model() const { return *model_; }
 
+  /// Throws invalid_argument for unusable options (register_pair does too);
+  /// lets a caller check them before reading any input.
+  void check_options() const { validate_options(); }
+
   /// Preprocessing, superpoints and descriptors of one cloud (no pairing).
   CloudFeatures describe(const Points3f& raw, std::uint64_t seed) const {
     return describe_cloud(raw, seed, sampler, detector, descriptor, options);
@@ -237,6 +256,14 @@ class Pipeline {
     require_finite_cloud(source_input.cast<float>(), 1, "register_pair (source)");
     require_finite_cloud(target_input.cast<float>(), 1, "register_pair (target)");
     validate_options();
+    for (int c = 0; c < 2; ++c) {
+      const std::string too_small = scene_too_small(c == 0 ? source_input : target_input);
+      if (too_small.empty()) continue;
+      RegistrationResult r;
+      r.status = Status::degenerate;
+      r.message = std::string(c == 0 ? "the source " : "the target ") + too_small;
+      return r;
+    }
     Eigen::Vector3d offset = target_input.rowwise().mean();
     if (offset.norm() <= options.recentre_beyond_m) offset.setZero();
     const Points3f source_points = (source_input.colwise() - offset).cast<float>();
@@ -261,10 +288,22 @@ class Pipeline {
     CloudFeatures clouds[2];
     const Points3f* raw[2] = {&source_points, &target_points};
     // One subset seed for both clouds: the same input gives the same subset.
+    // An exception must not leave an OpenMP region (std::terminate): each is
+    // kept and the first rethrown after it.
+    std::exception_ptr failed[2];
 #if defined(_OPENMP)
 #pragma omp parallel for num_threads(options.threads > 1 ? 2 : 1) schedule(static)
 #endif
-    for (int c = 0; c < 2; ++c) clouds[c] = describe(*raw[c], options.seed);
+    for (int c = 0; c < 2; ++c) {
+      try {
+        clouds[c] = describe(*raw[c], options.seed);
+      } catch (...) {
+        failed[c] = std::current_exception();
+      }
+    }
+    for (const std::exception_ptr& e : failed) {
+      if (e) std::rethrow_exception(e);
+    }
     CloudFeatures& src = clouds[0];
     CloudFeatures& tgt = clouds[1];
 
@@ -549,6 +588,61 @@ class Pipeline {
     if (options.retry_coarse_k < 0) throw invalid_argument("Pipeline: retry_coarse_k must be >= 0");
     if (!(options.support_gate_m > 0.0)) throw invalid_argument("Pipeline: support_gate_m must be > 0");
     if (!(options.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: recentre_beyond_m must be >= 0");
+    if (!(options.min_scene_std_m >= 0.0)) throw invalid_argument("Pipeline: min_scene_std_m must be >= 0");
+    validate_levels();
+  }
+
+  /// The levels the detector samples, against the stages that consume them,
+  /// so that no stage fails on them half way through a pair.
+  void validate_levels() const {
+    const std::vector<std::size_t>& sizes = detector.sizes;
+    if (sizes.size() < 2) throw invalid_argument("Pipeline: levels: need a coarse and at least one fine level");
+    std::size_t dense = 0;
+    if constexpr (detail::has_point_count<Sampler>::value) dense = sampler.point_count;
+    const auto& h = model_->hyper();
+    const std::size_t coarse_k = static_cast<std::size_t>(options.coarse_k > 0 ? options.coarse_k : h.coarse_k);
+    const std::size_t fine_k = static_cast<std::size_t>(options.fine_k > 0 ? options.fine_k : h.fine_k);
+    const std::size_t gmm = options.use_gmm ? static_cast<std::size_t>(options.gmm_components) : 0;
+    for (std::size_t l = 0; l < sizes.size(); ++l) {
+      const std::string which = "Pipeline: levels: level " + std::to_string(l) + " (" +
+                                (l == 0 ? std::string("coarse") : std::string("fine")) + ") has " +
+                                std::to_string(sizes[l]) + " superpoints";
+      if (dense > 0 && sizes[l] > dense) {
+        throw invalid_argument(which + ", more than the " + std::to_string(dense) +
+                               " points of the preprocessed cloud they are sampled from");
+      }
+      const std::size_t k = l == 0 ? coarse_k : fine_k;
+      if (sizes[l] < k) {
+        throw invalid_argument(which + ", fewer than the " + std::to_string(k) + " candidates (K) each one needs");
+      }
+      if (l == 0 && sizes[l] < gmm) {
+        throw invalid_argument(which + ", fewer than the " + std::to_string(gmm) +
+                               " GMM components (J) fitted to them");
+      }
+    }
+  }
+
+  /// Empty when `points` spans a scene the pipeline is made for, else why not
+  /// (the scene-scale check of PipelineOptions::min_scene_std_m). Clouds of
+  /// fewer than min_points points, or narrower than 0.1 m in every direction
+  /// (one voxel), are left to the voxel-count check.
+  std::string scene_too_small(const Points3d& points) const {
+    if (options.min_scene_std_m <= 0.0 || points.cols() < static_cast<Eigen::Index>(options.min_points)) return "";
+    const Eigen::Vector3d mean = points.rowwise().mean();
+    const Points3d centred = points.colwise() - mean;
+    const Eigen::Matrix3d covariance = centred * centred.transpose() / static_cast<double>(points.cols());
+    const Eigen::Vector3d variances = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(covariance, Eigen::EigenvaluesOnly)
+                                          .eigenvalues()
+                                          .cwiseMax(0.0);  // ascending
+    const double largest = std::sqrt(variances(2));
+    if (largest >= options.min_scene_std_m || largest < 0.1) return "";
+    char text[256];
+    std::snprintf(text, sizeof text,
+                  "spans too small a scene for this pipeline: standard deviations %.2f, %.2f, %.2f m along its "
+                  "principal axes, the largest must reach %.2f m (PipelineOptions::min_scene_std_m); its gates and "
+                  "model are made for outdoor scans (indoor scenes are not supported)",
+                  largest, std::sqrt(variances(1)), std::sqrt(variances(0)), options.min_scene_std_m);
+    return text;
   }
 
   std::shared_ptr<const Model> model_;
