@@ -5,6 +5,8 @@
 #include <catch2/catch.hpp>
 
 #include <chrono>
+#include <cstring>
+#include <iterator>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -659,6 +661,72 @@ TEST_CASE("read_point_cloud dispatches on the extension", "[io]") {
   CHECK_THAT(message_of<eadreg::invalid_argument>([&] { eadreg::io::read_point_cloud(dir.file("a.xyz")); }),
              Catch::Contains("'.xyz'") && Catch::Contains(".pcd"));
   CHECK_THAT(message_of<eadreg::invalid_argument>([&] { eadreg::io::read_point_cloud(dir.file("dot.d/noext")); }),
-             Catch::Contains("(none)"));
+             Catch::Contains("has no extension"));
   CHECK_THROWS_AS(eadreg::io::write_point_cloud(dir.file("a.las"), xyz), eadreg::invalid_argument);
+  // A directory, with or without an extension, is named as one.
+  fs::create_directories(dir.file("scans"));
+  CHECK_THAT(message_of<eadreg::io_error>([&] { eadreg::io::read_point_cloud(dir.file("scans")); }),
+             Catch::Contains("scans: is a directory"));
+}
+
+// ---------------------------------------------------------------- rows
+
+TEST_CASE("ascii ply and pcd: a row with a missing or an extra value is an error naming its line", "[io][ply][pcd]") {
+  // Tokens used to be read across lines, so one short row shifted every
+  // later point silently.
+  const std::string ply_header =
+      "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n";
+  const std::string pcd_header = "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 3\nHEIGHT 1\nDATA ascii\n";
+  REQUIRE(parse_ply_string(ply_header + "1 2 3\n4 5 6\n7 8 9\n").xyz.cols() == 3);
+  REQUIRE(parse_pcd_string(pcd_header + "1 2 3\n\n4 5 6\r\n7 8 9").xyz.cols() == 3);  // blank lines, CRLF
+  // Line 9 of the PLY (header 7 lines) and line 8 of the PCD hold the short row.
+  const std::string missing = "1 2 3\n4 5\n6 7 8\n9 10 11\n";
+  const std::string extra = "1 2 3\n4 5 6 7\n8 9 10\n";
+  CHECK_THAT(message_of<eadreg::format_error>([&] { parse_ply_string(ply_header + missing); }),
+             Catch::Contains("line 9: element 'vertex' row 1, property 'z'") && Catch::Contains("after 2 values"));
+  CHECK_THAT(message_of<eadreg::format_error>([&] { parse_ply_string(ply_header + extra); }),
+             Catch::Contains("line 9: element 'vertex' row 1: expected 3 values, found more (next: '7'"));
+  CHECK_THAT(message_of<eadreg::format_error>([&] { parse_pcd_string(pcd_header + missing); }),
+             Catch::Contains("line 8: point 1: expected 3 values") && Catch::Contains("found 2"));
+  CHECK_THAT(message_of<eadreg::format_error>([&] { parse_pcd_string(pcd_header + extra); }),
+             Catch::Contains("line 8: point 1: expected 3 values") && Catch::Contains("found more (next: '7')"));
+  // A list row (faces) is one line too.
+  const std::string with_faces =
+      "ply\nformat ascii 1.0\nelement face 1\nproperty list uchar int vertex_indices\nelement vertex 1\n"
+      "property float x\nproperty float y\nproperty float z\nend_header\n3 0 1\n2\n1 2 3\n";
+  CHECK_THAT(message_of<eadreg::format_error>([&] { parse_ply_string(with_faces); }),
+             Catch::Contains("line 10: element 'face' row 0"));
+}
+
+TEST_CASE("non-finite points: dropped where the format allows them (PCD), rejected elsewhere", "[io][pcd][ply][kitti_bin]") {
+  // An organized PCD (HEIGHT 2) padded with NaN, as PCL writes is_dense false clouds.
+  const std::string organized =
+      "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nHEIGHT 2\nDATA ascii\n1 2 3\nnan nan nan\n4 5 6\nnan nan nan\n";
+  const Scan pcd = parse_pcd_string(organized, NonFinite::drop_where_allowed);
+  CHECK(pcd.xyz.cols() == 2);
+  CHECK(pcd.dropped_non_finite == 2);
+  CHECK_THROWS_AS(parse_pcd_string(organized), eadreg::format_error);  // the default still rejects
+  TempDir dir;
+  eadreg::io::write_pcd(dir.file("binary.pcd"), random_cloud(4, 2));
+  std::string bytes;
+  {
+    std::ifstream in(dir.file("binary.pcd"), std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::memcpy(&bytes[bytes.size() - 12], &nan, 4);  // x of the last point
+  write_bytes(dir.file("binary.pcd"), bytes);
+  const Scan binary = eadreg::io::read_point_cloud(dir.file("binary.pcd"), NonFinite::drop_where_allowed);
+  CHECK(binary.xyz.cols() == 3);
+  CHECK(binary.dropped_non_finite == 1);
+  // PLY and KITTI .bin have no invalid points: NaN stays an error there.
+  const std::string ply =
+      "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+      "1 2 3\nnan 0 0\n";
+  CHECK_THAT(message_of<eadreg::format_error>([&] { parse_ply_string(ply, NonFinite::drop_where_allowed); }),
+             Catch::Contains("point 1, field 'x'"));
+  std::string bin;
+  for (float v : {1.0f, 2.0f, 3.0f, 0.0f, nan, 0.0f, 0.0f, 0.0f}) put<float>(bin, v);
+  CHECK_THROWS_AS(eadreg::io::parse_kitti_bin(bin.data(), bin.size(), "x.bin", NonFinite::drop_where_allowed),
+                  eadreg::format_error);
 }

@@ -19,10 +19,12 @@
 #include <variant>
 #include <vector>
 
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <eadreg/eadreg.hpp>
 #include <eadreg/io/kitti_bin.hpp>
+#include <eadreg/io/point_cloud_file.hpp>
 #include <eadreg/sim/simulator.hpp>
 
 #include "fixture_model.hpp"
@@ -455,6 +457,117 @@ TEST_CASE("robustness: pair with no overlap", "[robustness]") {
     CHECK(r.status != Status::ok);
     CHECK(r.T_target_source.allFinite());
   }
+}
+
+TEST_CASE("robustness: scene too small for the pipeline (KITTI-like scans scaled by 0.1)", "[robustness]") {
+  // Scaled by 0.1 the suburban scans span ~1.4 m (largest principal standard
+  // deviation): every metric gate is then ten times too loose, and a flipped
+  // answer (179 degrees off) passed every final check as ok. Now the
+  // scene-scale check refuses the pair before any feature is computed.
+  const auto& pair = suburban_pair();
+  const Points3f source = pair.source.xyz * 0.1f, target = pair.target.xyz * 0.1f;
+  const RegistrationResult r = eadreg::align(source, target, default_options());
+  INFO(eadreg::to_string(r.status) << ": " << r.message);
+  CHECK(r.status == Status::degenerate);
+  CHECK_THAT(r.message, Catch::Contains("the source spans too small a scene") && Catch::Contains("min_scene_std_m"));
+  CHECK(r.total_ms < 1000.0);  // refused before the detector and FPFH (11 s at this scale)
+  // Only the source small: the status names it; only the target: the target.
+  CHECK_THAT(eadreg::align(pair.source.xyz, target, default_options()).message, Catch::StartsWith("the target spans"));
+  // The threshold is an option: disabled, the pair is processed again.
+  eadreg::PipelineOptions options = eadreg::presets::kitti();
+  options.min_scene_std_m = -1.0;
+  CHECK_THROWS_WITH(eadreg::Pipeline<>(fixture_model(), options).register_pair(source, target),
+                    Catch::Contains("min_scene_std_m must be >= 0"));
+}
+
+TEST_CASE("robustness: levels larger than the preprocessed cloud or smaller than K and J", "[robustness]") {
+  // --levels 1024,16385 threw inside register_local's OpenMP region
+  // (std::terminate in an OpenMP build); now the levels are checked first.
+  const auto& pair = suburban_pair();
+  const auto message = [&](std::vector<std::size_t> levels) {
+    eadreg::PipelineOptions options = eadreg::presets::kitti();
+    options.levels = std::move(levels);
+    const eadreg::Pipeline<> pipeline(fixture_model(), options);
+    try {
+      (void)pipeline.register_pair(pair.source.xyz, pair.target.xyz);
+    } catch (const eadreg::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no exception");
+  };
+  CHECK_THAT(message({1024, 16385}), Catch::Contains("level 1 (fine) has 16385 superpoints, more than the 16384 points"));
+  CHECK_THAT(message({2, 2}), Catch::Contains("level 0 (coarse) has 2 superpoints, fewer than the 8 candidates (K)"));
+  CHECK_THAT(message({1024, 2}), Catch::Contains("level 1 (fine) has 2 superpoints, fewer than the 3 candidates (K)"));
+  // check_options() says the same before any input exists.
+  eadreg::PipelineOptions options = eadreg::presets::kitti();
+  options.levels = {1024, 16385};
+  CHECK_THROWS_AS(eadreg::Pipeline<>(fixture_model(), options).check_options(), eadreg::invalid_argument);
+}
+
+namespace {
+/// A detector that fails on the target only, as any policy may throw.
+struct FailingDetector : eadreg::SuperpointDetector<> {
+  std::vector<eadreg::SuperpointLevel> operator()(const Points3f& dense) const {
+    if (dense.cols() > 0 && dense(0, 0) > 1000.0f) throw eadreg::invalid_argument("FailingDetector: refused");
+    return eadreg::SuperpointDetector<>::operator()(dense);
+  }
+};
+}  // namespace
+
+TEST_CASE("robustness: an exception of a stage run per cloud reaches the caller", "[robustness]") {
+  // describe() runs in an OpenMP region when threads > 1: the exception is
+  // kept and rethrown after it, in every build.
+  eadreg::PipelineOptions options = eadreg::presets::kitti();
+  options.threads = 2;
+  options.recentre_beyond_m = 1e12;  // keep the far target where the detector sees it
+  const eadreg::Pipeline<FailingDetector> pipeline(fixture_model(), options);
+  const auto& pair = suburban_pair();
+  const Points3f far_target = pair.target.xyz.array() + 2000.0f;
+  CHECK_THROWS_WITH(pipeline.register_pair(pair.source.xyz, far_target), "FailingDetector: refused");
+}
+
+TEST_CASE("robustness: clouds 0 to 1e7 m from the origin (local map frames)", "[robustness]") {
+  // Between ~150 and 1000 m the dense refinement's information test (its
+  // Jacobian [p x n, n] grows with |p|) called right answers degenerate;
+  // recentring now starts at recentre_beyond_m = 20 m. 4096 dense points keep it short.
+  const auto& pair = suburban_pair();
+  eadreg::Pipeline<> pipeline(fixture_model(), eadreg::presets::kitti());
+  pipeline.sampler.point_count = 4096;
+  const Eigen::Vector3d direction = Eigen::Vector3d(1.0, 1.0, 0.1).normalized();
+  for (double distance : {0.0, 150.0, 300.0, 700.0, 1.0e4, 1.0e7}) {
+    const Eigen::Vector3d offset = distance * direction;
+    const Points3d source = pair.source.xyz.cast<double>().colwise() + offset;
+    const Points3d target = pair.target.xyz.cast<double>().colwise() + offset;
+    const RegistrationResult r = pipeline.register_pair(source, target);
+    // Errors measured in the sensor frame of the source (the cloud's frame).
+    const Transform estimate = translation(-offset) * r.T_target_source * translation(offset);
+    INFO("offset " << distance << " m: " << eadreg::to_string(r.status) << ": " << r.message << "; RTE "
+                   << rte(estimate, pair.T_target_source) << " m, RRE " << rre(estimate, pair.T_target_source));
+    CHECK(r.status == Status::ok);
+    CHECK(rte(estimate, pair.T_target_source) < 0.1);
+    CHECK(rre(estimate, pair.T_target_source) < 0.1);
+  }
+  // Scans in a sensor frame (centroids within 3.6 m of it) are never shifted:
+  // the same answer, bit for bit, as with recentring switched off.
+  eadreg::Pipeline<> never(fixture_model(), eadreg::presets::kitti());
+  never.sampler.point_count = 4096;
+  never.options.recentre_beyond_m = 1e12;
+  REQUIRE(pair.target.xyz.cast<double>().rowwise().mean().norm() < 20.0);
+  CHECK(pipeline.register_pair(pair.source.xyz, pair.target.xyz).T_target_source ==
+        never.register_pair(pair.source.xyz, pair.target.xyz).T_target_source);
+}
+
+TEST_CASE("robustness: scans and weights that are not regular files", "[robustness][io]") {
+  // A symlink to /dev/zero was read until memory ran out, a FIFO blocked.
+  TempDir dir;
+  const std::string zero = dir.file("zero.bin"), fifo = dir.file("fifo.pcd");
+  REQUIRE(symlink("/dev/zero", zero.c_str()) == 0);
+  REQUIRE(mkfifo(fifo.c_str(), 0600) == 0);
+  CHECK_THROWS_WITH(eadreg::io::read_kitti_bin(zero), Catch::Contains("zero.bin: is a character device"));
+  CHECK_THROWS_WITH(eadreg::io::read_point_cloud(fifo), Catch::Contains("fifo.pcd: is a FIFO"));
+  CHECK_THROWS_WITH(eadreg::io::read_pcd(fifo), Catch::Contains("fifo.pcd: is a FIFO"));
+  CHECK_THROWS_WITH(eadreg::io::read_point_cloud(dir.path.string()), Catch::Contains("is a directory"));
+  CHECK_THROWS_AS(eadreg::io::read_regular_file(zero), eadreg::io_error);
 }
 
 namespace {

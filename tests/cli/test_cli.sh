@@ -27,7 +27,8 @@ expect() {
   local code=$1 needle=$2
   shift 2
   checks=$((checks + 1))
-  "$eadreg" "$@" >"$work/out.txt" 2>"$work/err.txt"
+  # The time limit turns a hang (a FIFO read, say) into a failure.
+  timeout 300 "$eadreg" "$@" >"$work/out.txt" 2>"$work/err.txt"
   local rc=$?
   if [ "$rc" -ne "$code" ]; then
     fail "eadreg $* : exit code $rc, expected $code; stderr: $(head -c 400 "$work/err.txt")"
@@ -133,6 +134,115 @@ expect 1 "eleven.txt: expected 12 (3x4) or 16 (4x4) numbers" view "$src" "$tgt" 
 expect 1 "garbage.ply: number 1: expected a finite number" view "$src" "$tgt" --T "$work/garbage.ply" --out "$work/v.png"
 expect 1 "not_rigid.txt: the top-left 3x3 block is not a rotation" view "$src" "$tgt" --gt "$work/not_rigid.txt" --T "$work/gt.txt" --out "$work/v.png"
 expect 1 "cannot open for writing" view "$src" "$tgt" --T "$work/gt.txt" --out "$work/no/such/dir/v.png"
+
+# --- issue 18: robustness, second round ------------------------------------
+# 2: levels checked before any work (was SIGABRT from the OpenMP region).
+expect 2 "levels: level 1 (fine) has 16385 superpoints, more than the 16384 points" register "$src" "$tgt" --levels 1024,16385 --threads 2
+expect 2 "levels: level 0 (coarse) has 2 superpoints, fewer than the 8 candidates (K)" register "$src" "$tgt" --levels 2,2
+# 3: a short ASCII row is an error naming its line (was a silent shift).
+printf 'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 5\n6 7 8\n9 10 11\n' \
+  >"$work/shifted.ply"
+expect 1 "shifted.ply: line 9: element 'vertex' row 1, property 'z'" register "$work/shifted.ply" "$tgt"
+# 6, 7: only regular files are read; no std::ios_base::failure escapes.
+ln -s /dev/zero "$work/zero.bin"
+mkfifo "$work/fifo.pcd"
+expect 1 "zero.bin: is a character device" register "$work/zero.bin" "$tgt"
+expect 1 "fifo.pcd: is a FIFO (named pipe)" register "$src" "$work/fifo.pcd"
+expect 1 "zero.bin: is a character device, expected a regular file" register "$src" "$tgt" --weights "$work/zero.bin"
+expect 1 "$work: is a directory, expected a regular file" register "$src" "$tgt" --weights "$work"
+# 9: clear messages; options checked before the scans and the model are read.
+expect 1 "$work: is a directory, expected a point cloud file" register "$work" "$tgt"
+: >"$work/noext"
+expect 1 "noext: the file name has no extension" register "$work/noext" "$tgt"
+EADREG_MODEL= expect 2 "EADREG_MODEL is set but empty" register "$src" "$tgt"
+expect 2 "unknown option -K (options start with two dashes: --K)" register -K 8 "$src" "$tgt"
+expect 2 "'$work/x.json' follows --json, which takes no value here" register "$src" "$tgt" --json "$work/x.json"
+expect 2 "--K: expected a value in [1, 64], found 999" register "$work/missing.bin" "$work/missing2.bin" --K 999
+expect 2 "levels: level 0 (coarse) has 2 superpoints" register "$work/missing.bin" "$work/missing2.bin" --levels 2,2
+expect 1 "warning: --radius 100 m: FPFH gathers every point within the radius" register "$work/missing.bin" "$tgt" --radius 100
+for cmd in "" register eval dump view; do
+  checks=$((checks + 1))
+  # shellcheck disable=SC2086
+  "$eadreg" $cmd --help >"$work/help.txt" 2>"$work/help.err"
+  rc=$?
+  if [ "$rc" -ne 0 ]; then
+    fail "eadreg $cmd --help: exit code $rc, expected 0; stderr: $(head -c 300 "$work/help.err")"
+  elif ! grep -qF "eadreg ${cmd:-register}" "$work/help.txt"; then
+    fail "eadreg $cmd --help: no usage on stdout"
+  fi
+done
+checks=$((checks + 1))
+"$eadreg" eval --help | grep -qF -- "--limit N (0: all pairs)" || fail "eval --help does not document --limit 0"
+# 5: write errors are reported with the OS's reason; outputs are opened first.
+checks=$((checks + 1))
+"$eadreg" register "$src" "$tgt" --only-coarse >/dev/full 2>"$work/full.err"
+rc=$?
+if [ "$rc" -ne 1 ] || ! grep -qF "cannot write to standard output: No space left on device" "$work/full.err"; then
+  fail "register >/dev/full: exit $rc; stderr: $(head -c 300 "$work/full.err")"
+fi
+expect 1 "/dev/full: write failed: No space left on device" eval --pairs "$pairs" --scans "$scans" --limit 1 --only-coarse --json /dev/full
+expect 1 "$work/no/dir/e.json: cannot open for writing: No such file or directory" eval --pairs "$work/missing_pairs.txt" --scans "$scans" --json "$work/no/dir/e.json"
+checks=$((checks + 1))
+# stderr goes through a pipe: the limit would stop a file just the same.
+fsize_err=$( (ulimit -f 0; "$eadreg" eval --pairs "$pairs" --scans "$scans" --limit 1 --only-coarse --json "$work/big.json" 2>&1 >/dev/null; echo "exit $?") )
+case $fsize_err in
+  *"big.json: write failed: File too large"*"exit 1") ;;
+  *) fail "eval --json under ulimit -f 0: $(echo "$fsize_err" | tail -c 300)" ;;
+esac
+# 8: an organized PCD padded with NaN (PCL's is_dense false) is usable; the drops are counted.
+checks=$((checks + 1))
+nan_points=$("$python" - "$src" "$work/organized.pcd" <<'EOF'
+import sys
+import numpy as np
+xyz = np.fromfile(sys.argv[1], dtype="<f4").reshape(-1, 4)[:, :3]
+rows = 2
+cols = (len(xyz) + 201) // rows
+grid = np.full((rows * cols, 3), np.nan, dtype="<f4")
+grid[:len(xyz)] = xyz
+grid = grid[np.random.default_rng(1).permutation(len(grid))]
+header = (f"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {cols}\nHEIGHT {rows}\n"
+          f"VIEWPOINT 0 0 0 1 0 0 0\nPOINTS {rows * cols}\nDATA binary\n")
+with open(sys.argv[2], "wb") as f:
+    f.write(header.encode() + grid.tobytes())
+print(rows * cols - len(xyz))
+EOF
+)
+"$eadreg" register "$work/organized.pcd" "$tgt" --only-coarse --json >"$work/organized.json" 2>"$work/organized.err"
+rc=$?
+"$python" - "$work/organized.json" "$rc" "$nan_points" <<'EOF' || fail "register organized.pcd (above); stderr: $(head -c 300 "$work/organized.err")"
+import json, sys
+doc = json.load(open(sys.argv[1]))
+rc, dropped = int(sys.argv[2]), int(sys.argv[3])
+assert dropped > 200, dropped
+assert doc["source_dropped_non_finite"] == dropped, (doc["source_dropped_non_finite"], dropped)
+assert doc["target_dropped_non_finite"] == 0
+assert (rc == 0) == (doc["status"] == "ok"), (rc, doc["status"])
+EOF
+grep -qF "points with NaN/Inf coordinates dropped" "$work/organized.err" || fail "register organized.pcd: no count on stderr"
+# 10: an unreadable or missing scan is recorded for its pair, the other pairs
+# are kept, and eval exits 1 at the end.
+mkdir -p "$work/partial"
+cp "$src" "$tgt" "$work/partial/"
+head -c 1000 "$src" >"$work/partial/000005.bin"
+{ echo "5 10 $(cat "$work/gt.txt")"; echo "77 10 $(cat "$work/gt.txt")"; head -n 1 "$pairs"; } >"$work/partial_pairs.txt"
+checks=$((checks + 1))
+"$eadreg" eval --pairs "$work/partial_pairs.txt" --scans "$work/partial" --only-coarse --json "$work/partial.json" \
+  >"$work/partial.out" 2>"$work/partial.err"
+rc=$?
+[ "$rc" -eq 1 ] || fail "eval with unreadable scans: exit $rc, expected 1; stderr: $(tail -c 300 "$work/partial.err")"
+grep -qF "errors: 2 of 3 pairs could not be registered" "$work/partial.out" || fail "eval: the table lacks the error count"
+grep -qF "000005.bin: size 1000 bytes is not a multiple of 16" "$work/partial.out" || fail "eval: the table lacks the pair's error"
+"$python" - "$work/partial.json" <<'EOF' || fail "eval --json with unreadable scans (above)"
+import json, sys
+doc = json.load(open(sys.argv[1]))
+assert doc["pairs"] == 3 and doc["errors"] == 2, (doc["pairs"], doc["errors"])
+p = doc["per_pair"]
+assert [(e["src"], e["dst"]) for e in p] == [(5, 10), (77, 10), (0, 10)]
+assert p[0]["status"] == "error" and "not a multiple of 16" in p[0]["error"] and p[0]["success"] is False
+assert p[1]["status"] == "error" and "no scan for frame 77" in p[1]["error"]
+assert p[2]["status"] != "error" and isinstance(p[2]["rte_m"], (int, float)) and "error" not in p[2]
+assert abs(doc["recall"] - doc["succeeded"] / 3) < 1e-12
+EOF
 
 # --- eval --json: the documented schema -------------------------------------
 checks=$((checks + 1))
