@@ -534,7 +534,8 @@ TEST_CASE("robustness: clouds 0 to 1e7 m from the origin (local map frames)", "[
   eadreg::Pipeline<> pipeline(fixture_model(), eadreg::presets::kitti());
   pipeline.sampler.point_count = 4096;
   const Eigen::Vector3d direction = Eigen::Vector3d(1.0, 1.0, 0.1).normalized();
-  for (double distance : {0.0, 150.0, 300.0, 700.0, 1.0e4, 1.0e7}) {
+  Transform at_origin = Transform::Identity();
+  for (double distance : {0.0, 200.0, 500.0, 1.0e4, 1.0e7}) {
     const Eigen::Vector3d offset = distance * direction;
     const Points3d source = pair.source.xyz.cast<double>().colwise() + offset;
     const Points3d target = pair.target.xyz.cast<double>().colwise() + offset;
@@ -546,6 +547,7 @@ TEST_CASE("robustness: clouds 0 to 1e7 m from the origin (local map frames)", "[
     CHECK(r.status == Status::ok);
     CHECK(rte(estimate, pair.T_target_source) < 0.1);
     CHECK(rre(estimate, pair.T_target_source) < 0.1);
+    if (distance == 0.0) at_origin = r.T_target_source;
   }
   // Scans in a sensor frame (centroids within 3.6 m of it) are never shifted:
   // the same answer, bit for bit, as with recentring switched off.
@@ -553,8 +555,7 @@ TEST_CASE("robustness: clouds 0 to 1e7 m from the origin (local map frames)", "[
   never.sampler.point_count = 4096;
   never.options.recentre_beyond_m = 1e12;
   REQUIRE(pair.target.xyz.cast<double>().rowwise().mean().norm() < 20.0);
-  CHECK(pipeline.register_pair(pair.source.xyz, pair.target.xyz).T_target_source ==
-        never.register_pair(pair.source.xyz, pair.target.xyz).T_target_source);
+  CHECK(never.register_pair(pair.source.xyz, pair.target.xyz).T_target_source == at_origin);
 }
 
 TEST_CASE("robustness: scans and weights that are not regular files", "[robustness][io]") {

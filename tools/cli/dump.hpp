@@ -120,13 +120,14 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
       std::snprintf(leaf, sizeof leaf, "%s_%06zu_%06zu_%02d", name.c_str(), job.source, job.target, copy);
       const std::string dir = out + "/" + leaf;
       std::filesystem::create_directories(dir);
-      std::ofstream level_list(dir + "/levels.txt");
+      std::string level_list;
       for (std::size_t l = 0; l < levels.size(); ++l) {
         const std::string level = "l" + std::to_string(l);
-        level_list << level << " " << levels[l] << "\n";
+        level_list += level + " " + std::to_string(levels[l]) + "\n";
         write_level(dir, "src", level, s.levels[l]);
         write_level(dir, "tgt", level, t.levels[l]);
       }
+      io::detail::write_file_bytes(dir + "/levels.txt", level_list);
       write_mask(dir + "/src_l0_keep.npy", kept.source_mask);
       write_mask(dir + "/tgt_l0_keep.npy", kept.target_mask);
       const Eigen::Matrix<double, 4, 4, Eigen::RowMajor> T_row = T_gt;

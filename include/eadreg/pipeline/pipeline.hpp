@@ -102,7 +102,7 @@ struct PipelineOptions {
   /// When the target's centroid is farther than this from the origin (m),
   /// both clouds are shifted by it in double before the float stages (local
   /// map or UTM frames) and the answer is shifted back. The refinement's
-  /// information test fails from ~150 m on (docs/robustness.md); scans in a
+  /// information test failed from ~200 m on (docs/robustness.md); scans in a
   /// sensor frame (centroids <= 3.6 m measured) are never shifted, so the
   /// networks see the coordinates they were trained on.
   double recentre_beyond_m = 20.0;
