@@ -20,6 +20,7 @@
 #include <benchmark/benchmark.h>
 
 #include <eadreg/features/fpfh.hpp>
+#include <eadreg/features/learned_backbone.hpp>
 #include <eadreg/features/normals.hpp>
 #include <eadreg/features/uncertainty.hpp>
 #include <eadreg/sampling/random_subset.hpp>
@@ -238,3 +239,56 @@ BENCHMARK(BM_Uncertainty)->Unit(benchmark::kMillisecond);
 }  // namespace
 
 BENCHMARK_MAIN();
+
+// ---- the learned backbone (features/learned_backbone.hpp, docs/detector.md) ----
+// Widths w (Arg): local 4 -> w/2 -> w, context (4 + w) -> w -> w, sigma
+// 2w -> w -> 1, D = 32; candidates 2048, k = 32 local and 16 context
+// neighbours. Random weights: the time does not depend on their values.
+eadreg::WeightsFile backbone_weights(int w) {
+  std::mt19937 rng(1);
+  std::normal_distribution<float> n(0.0f, 0.3f);
+  eadreg::WeightsFile f;
+  const auto layer = [&](const std::string& name, Eigen::Index out, Eigen::Index in) {
+    Eigen::MatrixXf W(out, in);
+    for (Eigen::Index i = 0; i < W.size(); ++i) W.data()[i] = n(rng);
+    f.add_matrix(name + ".weight", W);
+    f.add_vector(name + ".bias", Eigen::VectorXf::Constant(out, 0.01f));
+  };
+  layer("backbone.local.0", w / 2, 4);
+  layer("backbone.local.1", w, w / 2);
+  layer("backbone.context.0", w, 4 + w);
+  layer("backbone.context.1", w, w);
+  layer("backbone.sigma.0", w, 2 * w);
+  layer("backbone.sigma.1", 1, w);
+  layer("backbone.descriptor", 32, 2 * w);
+  f.set_int("backbone_candidates", 2048);
+  f.set_int("backbone_local_k", 32);
+  f.set_int("backbone_context_k", 16);
+  return f;
+}
+
+void BM_BackboneGraph(benchmark::State& state) {  // FPS 16384 -> 2048, kNN 32 dense and 16 candidates
+  for (auto _ : state) benchmark::DoNotOptimize(eadreg::backbone_graph(dense_cloud(), dense_tree(), 2048, 32, 16));
+}
+BENCHMARK(BM_BackboneGraph)->Unit(benchmark::kMillisecond);
+
+void BM_BackboneForward(benchmark::State& state) {
+  const eadreg::BackboneNet net = eadreg::BackboneNet::from_weights(backbone_weights(static_cast<int>(state.range(0))));
+  const eadreg::BackboneGraph g = eadreg::backbone_graph(dense_cloud(), dense_tree(), 2048, 32, 16);
+  for (auto _ : state) benchmark::DoNotOptimize(net.forward(dense_cloud(), g));
+  state.counters["MMAC"] = net.macs(2048) / 1e6;
+}
+BENCHMARK(BM_BackboneForward)->Arg(16)->Arg(32)->Arg(64)->Unit(benchmark::kMillisecond);
+
+// The whole policy per cloud as describe_cloud() runs it: graph, network and
+// the sigma-weighted FPS of the levels 1024/512/1024 (the tree is the
+// pipeline's, built in preprocessing). The shipped learned model when present.
+void BM_LearnedDescribe(benchmark::State& state) {
+  eadreg::LearnedDescriptor policy;
+  const std::string shipped = EADREG_BENCH_LEARNED_MODEL;
+  policy.bind(state.range(0) == 0 && std::ifstream(shipped).good() ? eadreg::WeightsFile::load(shipped)
+                                                                   : backbone_weights(state.range(0) ? static_cast<int>(state.range(0)) : 32));
+  const std::vector<std::size_t> sizes{1024, 512, 1024};
+  for (auto _ : state) benchmark::DoNotOptimize(policy.detect_and_describe(dense_cloud(), dense_tree(), sizes));
+}
+BENCHMARK(BM_LearnedDescribe)->Arg(0)->Arg(16)->Arg(64)->Unit(benchmark::kMillisecond);

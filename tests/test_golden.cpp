@@ -16,6 +16,7 @@
 
 #include <eadreg/correspondence/candidates.hpp>
 #include <eadreg/correspondence/features.hpp>
+#include <eadreg/features/learned_backbone.hpp>
 #include <eadreg/nn/layers.hpp>
 #include <eadreg/pipeline/model.hpp>
 #include <eadreg/solver/weighted_kabsch.hpp>
@@ -184,4 +185,57 @@ TEST_CASE("golden vectors from training replay through the C++ stages", "[golden
   const Eigen::Matrix4d T_fine = step.T_target_source * python_T_coarse;
   const Eigen::Matrix4d python_T_fine = g.matrix("fine.T").cast<double>();
   CHECK((T_fine - python_T_fine).cwiseAbs().maxCoeff() <= 1e-4 * std::max(1.0, python_T_fine.cwiseAbs().maxCoeff()));
+}
+
+namespace {
+/// Golden vectors of a model with the learned backbone: $EADREG_GOLDEN when
+/// it holds backbone vectors, else the shipped models/eadreg-learned.golden.eadw.
+std::string learned_golden_path() {
+  if (const char* env = std::getenv("EADREG_GOLDEN")) {
+    if (std::ifstream(env).good() && eadreg::WeightsFile::load(env).has_tensor("backbone_golden.dense")) return env;
+  }
+  return std::string(EADREG_SOURCE_DIR) + "/models/eadreg-learned.golden.eadw";
+}
+
+eadreg::NeighbourTable table_from(const Eigen::MatrixXf& rows_by_candidate) {  // python (M, k) as floats
+  return rows_by_candidate.transpose().cast<std::uint32_t>();
+}
+}  // namespace
+
+TEST_CASE("golden vectors of the learned backbone replay through the C++ backbone", "[golden][backbone]") {
+  const std::string path = learned_golden_path();
+  if (!std::ifstream(path).good()) {
+    WARN("skipped: no backbone golden vectors at " << path << " (train one or set EADREG_GOLDEN)");
+    return;
+  }
+  const std::string suffix = ".golden.eadw";
+  REQUIRE(path.size() > suffix.size());
+  const eadreg::WeightsFile g = eadreg::WeightsFile::load(path);
+  const eadreg::WeightsFile model = eadreg::WeightsFile::load(path.substr(0, path.size() - suffix.size()) + ".eadw");
+  REQUIRE(model.version() == 2);
+  const eadreg::BackboneNet net = eadreg::BackboneNet::from_weights(model);
+  const eadreg::Points3f dense = g.matrix("backbone_golden.dense").transpose();
+
+  // The graph the dump computed (FPS candidates, kNN tables) is the one the
+  // pipeline computes at run time.
+  const eadreg::KdTree3f tree(dense);
+  const eadreg::BackboneGraph ours = eadreg::backbone_graph(dense, tree, net.candidates(), net.local_k(), net.context_k());
+  const Eigen::VectorXf cand = g.vector("backbone_golden.cand");
+  REQUIRE(static_cast<Eigen::Index>(ours.candidates.size()) == cand.size());
+  std::size_t same = 0;
+  for (Eigen::Index i = 0; i < cand.size(); ++i) same += ours.candidates[static_cast<std::size_t>(i)] == static_cast<std::uint32_t>(cand(i));
+  CHECK(same == ours.candidates.size());
+  CHECK((ours.local == table_from(g.matrix("backbone_golden.local"))));
+  CHECK((ours.context == table_from(g.matrix("backbone_golden.context"))));
+
+  // The network on Python's tables: descriptors and sigma to 1e-5.
+  eadreg::BackboneGraph theirs;
+  for (Eigen::Index i = 0; i < cand.size(); ++i) theirs.candidates.push_back(static_cast<std::uint32_t>(cand(i)));
+  theirs.candidate_points.resize(3, cand.size());
+  for (Eigen::Index i = 0; i < cand.size(); ++i) theirs.candidate_points.col(i) = dense.col(theirs.candidates[static_cast<std::size_t>(i)]);
+  theirs.local = table_from(g.matrix("backbone_golden.local"));
+  theirs.context = table_from(g.matrix("backbone_golden.context"));
+  const eadreg::BackboneOutput out = net.forward(dense, theirs);
+  CHECK(relative_error(out.descriptors.transpose(), g.matrix("backbone_golden.descriptors")) <= 1e-5);
+  CHECK(relative_error(out.sigma, g.vector("backbone_golden.sigma")) <= 1e-5);
 }

@@ -370,8 +370,10 @@ TEST_CASE("weights file: every corrupted field has its own error", "[weights]") 
   }
   SECTION("unsupported version") {
     RawFile f = valid_raw();
-    f.version = 2;
-    require_error(f.build(), {"format version", "expected 1", "found 2"});
+    f.version = 3;
+    require_error(f.build(), {"format version", "expected 1 to 2", "found 3"});
+    f.version = 0;
+    require_error(f.build(), {"format version", "expected 1 to 2", "found 0"});
   }
   SECTION("wrong endianness mark") {
     RawFile f = valid_raw();
@@ -596,4 +598,31 @@ TEST_CASE("weights file: the Python writer produces identical bytes", "[weights]
   CHECK(std::system((python + " '" + script + "' roundtrip '" + (dir / "damaged.eadw").string() + "' '" +
                      (dir / "x.eadw").string() + "' 2> /dev/null").c_str()) != 0);
   std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("Format version 2 holds the backbone; files without it stay version 1", "[weights][backbone]") {
+  eadreg::WeightsFile plain;
+  plain.add_tensor("coarse.trunk.0.weight", {2, 2}, {1, 2, 3, 4});
+  CHECK(plain.required_version() == 1);
+  std::vector<unsigned char> bytes = plain.serialize();
+  CHECK(bytes[8] == 1);
+  CHECK(eadreg::WeightsFile::parse(bytes.data(), bytes.size(), "v1").version() == 1);
+
+  eadreg::WeightsFile learned = plain;
+  learned.add_tensor("backbone.local.0.weight", {2, 2}, {1, 0, 0, 1});
+  CHECK(learned.required_version() == 2);
+  bytes = learned.serialize();
+  CHECK(bytes[8] == 2);
+  const eadreg::WeightsFile back = eadreg::WeightsFile::parse(bytes.data(), bytes.size(), "v2");
+  CHECK(back.version() == 2);
+  CHECK(back.tensor("backbone.local.0.weight").values == std::vector<float>{1, 0, 0, 1});
+
+  // The same bytes labelled version 1 (checksum recomputed): a version-1
+  // file cannot hold backbone tensors.
+  bytes[8] = 1;
+  const std::size_t end = bytes.size() - 4;
+  const std::uint32_t crc = eadreg::weights_format::crc32(bytes.data(), end);
+  for (int i = 0; i < 4; ++i) bytes[end + i] = static_cast<unsigned char>(crc >> (8 * i));
+  CHECK_THROWS_WITH(eadreg::WeightsFile::parse(bytes.data(), bytes.size(), "v1b"),
+                    Catch::Contains("'backbone.local.0.weight' name") && Catch::Contains("format version 1"));
 }

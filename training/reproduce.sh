@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the shipped model (models/eadreg.eadw) from scratch:
 #   bash training/reproduce.sh [WORK]      (default WORK=build/training)
+#   BACKBONE=1 bash training/reproduce.sh [WORK]   the learned backbone and its model instead
 # 1. builds the eadreg tools, 2. simulates training and validation
 # sequences, 3. dumps the KITTI training split (frames 0-55, gaps 5-15) and
 # the simulated pairs with `eadreg dump`, 4. trains with training/train.py
@@ -41,14 +42,55 @@ if [ ! -f "$work/sim.done" ]; then
   "$sim" --seed 4102 --style urban --sensor os1_128 --frames 40 --out "$work/sim_val" --sequence 01 --quiet
   touch "$work/sim.done"
 fi
+kitti_pairs="$work/kitti_train_pairs.txt"
+if [ -d "$kitti/sequences/00" ]; then
+  "$python" training/kitti_pairs.py "$kitti" --refined "$kitti/pairs/00_train.txt" --out "$kitti_pairs"
+fi
+
+# BACKBONE=1: the learned backbone (docs/detector.md) in two phases, as
+# HRegNet trains it: (1) train_backbone.py on `eadreg dump --dense` pairs
+# (KITTI source frames < 46 and the simulated training sequences), (2) the
+# usual superpoint dumps made with that backbone, F_c/F_f trained on them
+# without train.py's rotations (learned descriptors are not rotation
+# invariant; the dump rotates the source instead). Writes eadreg-learned.eadw.
+if [ "${BACKBONE:-0}" = 1 ]; then
+  bb_minutes="${BACKBONE_MINUTES:-20}"
+  if [ ! -f "$work/dense.done" ]; then
+    rm -rf "$work/dense_"*
+    if [ -f "$kitti_pairs" ]; then
+      awk '$1 < 46' "$kitti_pairs" > "$work/kitti_train_pairs_src46.txt"
+      "$cli" dump --dense --pairs "$work/kitti_train_pairs_src46.txt" --scans "$kitti/sequences/00/velodyne" --out "$work/dense_kitti" --name kitti
+    fi
+    for s in 00 01 02 03 04 05 06 07 08 09; do "$cli" dump --dense --kitti "$work/sim_train" --seq $s --interval 8 --out "$work/dense_sim_train" --name sim$s; done
+    "$cli" dump --dense --kitti "$work/sim_val" --seq 00 --interval 10 --out "$work/dense_sim_val" --name val00
+    touch "$work/dense.done"
+  fi
+  dense_sets=("$work/dense_sim_train")
+  [ -d "$work/dense_kitti" ] && dense_sets+=("$work/dense_kitti")
+  "$python" training/train_backbone.py --train "${dense_sets[@]}" --val "$work/dense_sim_val" --out "$work/backbone.eadw" \
+    --batch 2 --epochs 1000 --time-budget $((bb_minutes * 60)) --threads "$(nproc)" --curves "$work/backbone_curves.json"
+  learned=(--levels 1024,512,1024 --weights "$work/backbone.eadw" --no-ground-mask --augment-yaw 15 --augment-tilt 1)
+  rm -rf "$work/learned_"*
+  for s in 00 01 02 03 04 05 06 07 08 09; do "$cli" dump --kitti "$work/sim_train" --seq $s --out "$work/learned_sim_train" --name sim$s "${learned[@]}"; done
+  "$cli" dump --kitti "$work/sim_val" --seq 00 --out "$work/learned_sim_val" --name val00 --levels 1024,512,1024 --weights "$work/backbone.eadw" --no-ground-mask
+  learned_sets=("$work/learned_sim_train")
+  if [ -f "$work/kitti_train_pairs_src46.txt" ]; then
+    "$cli" dump --pairs "$work/kitti_train_pairs_src46.txt" --scans "$kitti/sequences/00/velodyne" --out "$work/learned_kitti" --name kitti "${learned[@]}"
+    learned_sets+=("$work/learned_kitti")
+  fi
+  "$python" training/train.py --train "${learned_sets[@]}" --val "$work/learned_sim_val" --out "$work/eadreg-learned.eadw" \
+    --backbone "$work/backbone.eadw" --augment-yaw 0 --epochs "$epochs" --batch 8 --threads "$(nproc)" --curves "$work/curves_learned.json"
+  echo "model: $work/eadreg-learned.eadw (copy it with its .golden.eadw to models/ to ship it)"
+  exit 0
+fi
+
 train_sets=()
 if [ ! -f "$work/dump.done" ]; then
   rm -rf "$work/dump_"*
   for s in 00 01 02 03 04 05 06 07 08 09; do "$cli" dump --kitti "$work/sim_train" --seq $s --out "$work/dump_sim_train" --name sim$s "${dump[@]}"; done
   for s in 00 01; do "$cli" dump --kitti "$work/sim_val" --seq $s --out "$work/dump_sim_val" --name val$s "${dump[@]}"; done
-  if [ -d "$kitti/sequences/00" ]; then
-    "$python" training/kitti_pairs.py "$kitti" --refined "$kitti/pairs/00_train.txt" --out "$work/kitti_train_pairs.txt"
-    "$cli" dump --pairs "$work/kitti_train_pairs.txt" --scans "$kitti/sequences/00/velodyne" --out "$work/dump_kitti" --name kitti "${dump[@]}"
+  if [ -f "$kitti_pairs" ]; then
+    "$cli" dump --pairs "$kitti_pairs" --scans "$kitti/sequences/00/velodyne" --out "$work/dump_kitti" --name kitti "${dump[@]}"
   fi
   touch "$work/dump.done"
 fi

@@ -40,6 +40,11 @@ def parse_args():
     a.add_argument('--teacher', type=float, default=0.5, help='probability the fine stage starts from a perturbed GT')
     a.add_argument('--seed', type=int, default=1)
     a.add_argument('--threads', type=int, default=0)
+    a.add_argument('--augment-yaw', type=float, default=180.0,
+                   help='rotate half the source clouds by up to this yaw (deg); 0 for learned descriptors, which are not '
+                        'rotation invariant (augment at dump time instead: eadreg dump --augment-yaw)')
+    a.add_argument('--backbone', default='',
+                   help='the train_backbone.py export the dumps were made with: its backbone goes into the model')
     a.add_argument('--curves', default='', help='write learning curves (json) here')
     return a.parse_args()
 
@@ -57,12 +62,15 @@ def match_losses(dist, weights, confidence, valid, radius):
     return ce + bce
 
 
-def augment(batch, generator, levels):
+def augment(batch, generator, levels, max_yaw=180.0):
     """Random rotation of the source frame about the sensor origin: rotation
-    invariant descriptors stay valid, the GT changes accordingly."""
+    invariant descriptors stay valid, the GT changes accordingly. max_yaw 0
+    turns it off (learned descriptors are not rotation invariant)."""
+    if max_yaw <= 0:
+        return batch
     B = batch['T'].shape[0]
     for b in range(B):
-        R = random_rotation(generator, 180.0, 3.0) if torch.rand(1, generator=generator) < 0.5 else torch.eye(3)
+        R = random_rotation(generator, max_yaw, 3.0) if torch.rand(1, generator=generator) < 0.5 else torch.eye(3)
         for level in levels:
             batch[f'src_{level}_xyz'][b] = batch[f'src_{level}_xyz'][b] @ R.T
         T = batch['T'][b]
@@ -155,7 +163,7 @@ def main():
     for epoch in range(args.epochs):
         total, count = 0.0, 0
         for batch in loader:
-            batch = augment(batch, g, levels)
+            batch = augment(batch, g, levels, args.augment_yaw)
             loss, _, _ = run_batch((coarse_net, fine_net), batch, cfg, schedule, g, train=True)
             opt.zero_grad()
             loss.backward()

@@ -9,7 +9,9 @@
 // x/y/z, Eigen 3xN or Nx3 matrices, ...). For a model compiled into the
 // binary, include <eadreg/embedded_model.hpp> and pass eadreg::embedded_model().
 #include <memory>
+#include <string>
 #include <utility>
+#include <variant>
 
 #include "eadreg/core/error.hpp"
 #include "eadreg/core/metrics.hpp"
@@ -28,11 +30,52 @@ struct AlignOptions {
   PipelineOptions pipeline = presets::kitti();
 };
 
-/// Registers `source` to `target` with the default pipeline composition.
+/// The pipeline with the learned backbone (features/learned_backbone.hpp) instead of FPFH.
+using LearnedPipeline = Pipeline<SuperpointDetector<UniformWeights>, LearnedDescriptor>;
+
+/// The default composition for a model: FPFH or the learned backbone, as
+/// the model's `descriptor_type` says ("fpfh" or "learned").
+class ModelPipeline {
+ public:
+  ModelPipeline(std::shared_ptr<const Model> model, PipelineOptions options) : pipeline_(make(std::move(model), std::move(options))) {}
+
+  bool learned() const { return pipeline_.index() == 1; }
+  template <class SourceCloud, class TargetCloud>
+  RegistrationResult register_pair(const SourceCloud& source, const TargetCloud& target) const {
+    return std::visit([&](const auto& p) { return p.register_pair(source, target); }, pipeline_);
+  }
+  CloudFeatures describe(const Points3f& raw, std::uint64_t seed) const {
+    return std::visit([&](const auto& p) { return p.describe(raw, seed); }, pipeline_);
+  }
+  /// The sampler and detector both compositions share.
+  const Preprocessor& sampler() const {
+    return std::visit([](const auto& p) -> const Preprocessor& { return p.sampler; }, pipeline_);
+  }
+  const SuperpointDetector<UniformWeights>& detector() const {
+    return std::visit([](const auto& p) -> const SuperpointDetector<UniformWeights>& { return p.detector; }, pipeline_);
+  }
+  const Model& model() const {
+    return std::visit([](const auto& p) -> const Model& { return p.model(); }, pipeline_);
+  }
+
+ private:
+  using Variant = std::variant<Pipeline<>, LearnedPipeline>;
+  static Variant make(std::shared_ptr<const Model> model, PipelineOptions options) {
+    if (!model) throw invalid_argument("ModelPipeline: no model given");
+    const std::string& type = model->hyper().descriptor_type;
+    if (type == LearnedDescriptor::type_name) return Variant(std::in_place_index<1>, std::move(model), std::move(options));
+    if (type == FpfhDescriptor::type_name) return Variant(std::in_place_index<0>, std::move(model), std::move(options));
+    throw invalid_argument("ModelPipeline: the model's descriptor_type '" + type + "' is neither 'fpfh' nor 'learned'");
+  }
+  Variant pipeline_;
+};
+
+/// Registers `source` to `target` with the default pipeline composition for
+/// the model's descriptor (FPFH or the learned backbone).
 template <class SourceCloud, class TargetCloud>
 RegistrationResult align(const SourceCloud& source, const TargetCloud& target, const AlignOptions& options) {
   if (!options.model) throw invalid_argument("align: AlignOptions::model is empty; load one with Model::load(path)");
-  const Pipeline<> pipeline(options.model, options.pipeline);
+  const ModelPipeline pipeline(options.model, options.pipeline);
   return pipeline.register_pair(source, target);
 }
 

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include <eadreg/core/transform.hpp>
+#include <eadreg/features/learned_backbone.hpp>
 #include <eadreg/pipeline/pipeline.hpp>
 
 #include "args.hpp"
@@ -45,11 +46,51 @@ inline void write_mask(const std::string& path, const std::vector<bool>& mask) {
   write_npy(path, "|u1", {bytes.size()}, bytes.data(), bytes.size());
 }
 
+inline void write_indices(const std::string& path, const NeighbourTable& table) {
+  // k x M column-major is M x k row-major: row i = the neighbours of candidate i.
+  std::vector<std::int32_t> v(table.data(), table.data() + table.size());
+  write_npy(path, "<i4", {static_cast<std::size_t>(table.cols()), static_cast<std::size_t>(table.rows())}, v.data(),
+            sizeof(std::int32_t) * v.size());
+}
+
+/// `--dense`: per cloud the preprocessed cloud, the FPS candidates and the
+/// kNN tables of the learned backbone (docs/dump-format.md). False when a
+/// cloud has too few points.
+inline bool write_dense_pair(const std::string& dir, const Points3f& source, const Points3f& target, std::uint64_t seed,
+                             const Preprocessor& sampler, const PipelineOptions& options, std::size_t candidates,
+                             std::size_t local_k, std::size_t context_k, const Transform& T_gt) {
+  const Points3f* raw[2] = {&source, &target};
+  PreprocessResult pre[2];
+  for (int c = 0; c < 2; ++c) {
+    pre[c] = sampler(*raw[c], seed + static_cast<std::uint64_t>(c));
+    if (pre[c].voxels < static_cast<Eigen::Index>(options.min_points) ||
+        pre[c].points.cols() < static_cast<Eigen::Index>(std::max(candidates, local_k))) {
+      return false;
+    }
+  }
+  std::filesystem::create_directories(dir);
+  for (int c = 0; c < 2; ++c) {
+    const std::string side = c == 0 ? "src" : "tgt";
+    const KdTree3f tree(pre[c].points);
+    const BackboneGraph g = backbone_graph(pre[c].points, tree, candidates, local_k, context_k);
+    write_npy_columns(dir + "/" + side + "_dense.npy", pre[c].points);
+    std::vector<std::int32_t> cand(g.candidates.begin(), g.candidates.end());
+    write_npy(dir + "/" + side + "_cand.npy", "<i4", {cand.size()}, cand.data(), sizeof(std::int32_t) * cand.size());
+    write_indices(dir + "/" + side + "_local.npy", g.local);
+    write_indices(dir + "/" + side + "_context.npy", g.context);
+  }
+  std::ofstream(dir + "/dense.txt") << "candidates " << candidates << "\nlocal_k " << local_k << "\ncontext_k " << context_k << "\n";
+  const Eigen::Matrix<double, 4, 4, Eigen::RowMajor> T_row = T_gt;
+  write_npy(dir + "/T_target_source.npy", "<f8", {4, 4}, T_row.data(), sizeof(double) * 16);
+  return true;
+}
+
 inline int cmd_dump(const std::vector<std::string>& argv) {
   const Args args(argv,
                   {"kitti", "seq", "interval", "pairs", "scans", "out", "levels", "copies", "augment-yaw", "augment-tilt",
-                   "seed", "clusters", "name", "radius", "bgmm-distance", "ground-band"},
-                  {"no-ground-mask"});
+                   "seed", "clusters", "name", "radius", "bgmm-distance", "ground-band", "weights", "candidates", "local-k",
+                   "context-k"},
+                  {"no-ground-mask", "dense"});
   if (!args.positional().empty()) throw usage_error("dump takes no positional argument, found '" + args.positional()[0] + "'");
   const std::vector<PairJob> jobs = pair_jobs(args);
   const std::string out = args.require("out");
@@ -70,7 +111,25 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
   Preprocessor sampler;
   SuperpointDetector<UniformWeights> detector;
   detector.sizes = levels;
-  FpfhDescriptor descriptor;
+  // --weights: a model (or a train_backbone.py export) with the learned
+  // backbone; its superpoints and descriptors replace FPFH's.
+  FpfhDescriptor fpfh;
+  LearnedDescriptor learned;
+  const bool use_learned = args.has("weights");
+  if (use_learned) {
+    const WeightsFile weights = WeightsFile::load(args.get("weights", ""));
+    if (weights.get_string("descriptor_type", "fpfh") != LearnedDescriptor::type_name) {
+      throw usage_error("--weights: " + weights.name() + " has no learned backbone (descriptor_type '" +
+                        weights.get_string("descriptor_type", "fpfh") + "'); FPFH dumps need no weights");
+    }
+    learned.bind(weights);
+  }
+  // --dense: the backbone's training input instead of superpoints.
+  const bool dense = args.flag("dense");
+  if (dense && use_learned) throw usage_error("--dense writes the backbone's input; it takes no --weights");
+  const auto candidates = static_cast<std::size_t>(args.integer("candidates", 2048, 1, 1 << 20));
+  const auto local_k = static_cast<std::size_t>(args.integer("local-k", 32, 1, 1024));
+  const auto context_k = static_cast<std::size_t>(args.integer("context-k", 16, 1, 1024));
   BgmmFilter<MeanDistance> filter;
   filter.fitter.options.components = options.gmm_components;
   // Component distance of eq. 2: between means (the paper) or Bhattacharyya.
@@ -97,8 +156,24 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
       const Points3f source_points = transform_points(R_aug, source.xyz);
       const Transform T_gt = job.T_target_source * inverse_rigid(R_aug);
       const std::uint64_t pair_seed = rng();
-      const CloudFeatures s = describe_cloud(source_points, pair_seed, sampler, detector, descriptor, options);
-      const CloudFeatures t = describe_cloud(target.xyz, pair_seed + 1, sampler, detector, descriptor, options);
+      char leaf[96];
+      std::snprintf(leaf, sizeof leaf, "%s_%06zu_%06zu_%02d", name.c_str(), job.source, job.target, copy);
+      const std::string dir = out + "/" + leaf;
+      if (dense) {
+        if (write_dense_pair(dir, source_points, target.xyz, pair_seed, sampler, options, candidates, local_k, context_k, T_gt)) {
+          ++written;
+        } else {
+          ++skipped;
+        }
+        progress.advance();
+        continue;
+      }
+      const auto describe = [&](const Points3f& raw, std::uint64_t cloud_seed) {
+        return use_learned ? describe_cloud(raw, cloud_seed, sampler, detector, learned, options)
+                           : describe_cloud(raw, cloud_seed, sampler, detector, fpfh, options);
+      };
+      const CloudFeatures s = describe(source_points, pair_seed);
+      const CloudFeatures t = describe(target.xyz, pair_seed + 1);
       if (s.levels.empty() || t.levels.empty()) {
         ++skipped;
         progress.advance();
@@ -109,15 +184,12 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
       if (options.mask_ground) {
         const auto drop_ground = [&](const CloudFeatures& cloud, std::vector<bool>& mask) {
           const std::vector<bool> ground =
-              ground_superpoints(*cloud.dense_tree, cloud.levels[0].points, descriptor.normals, options.ground);
+              ground_superpoints(*cloud.dense_tree, cloud.levels[0].points, fpfh.normals, options.ground);
           for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = mask[i] && !ground[i];
         };
         drop_ground(s, kept.source_mask);
         drop_ground(t, kept.target_mask);
       }
-      char leaf[96];
-      std::snprintf(leaf, sizeof leaf, "%s_%06zu_%06zu_%02d", name.c_str(), job.source, job.target, copy);
-      const std::string dir = out + "/" + leaf;
       std::filesystem::create_directories(dir);
       std::ofstream level_list(dir + "/levels.txt");
       for (std::size_t l = 0; l < levels.size(); ++l) {

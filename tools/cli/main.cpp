@@ -106,7 +106,7 @@ int cmd_eval(const std::vector<std::string>& argv) {
   const auto limit = static_cast<std::size_t>(args.integer("limit", 0, 0, 1 << 30));
   if (limit > 0 && jobs.size() > limit) jobs.resize(limit);
   const auto model = eadreg::Model::load(eadreg::cli::resolve_model_path(args));
-  const eadreg::Pipeline<> pipeline(model, eadreg::cli::pipeline_options(args));
+  const eadreg::ModelPipeline pipeline(model, eadreg::cli::pipeline_options(args));  // FPFH or learned, as the model says
 
   std::vector<eadreg::PairMetrics> metrics;
   std::vector<eadreg::RegistrationResult> results;

@@ -498,7 +498,7 @@ inline int cmd_view(const std::vector<std::string>& argv) {
   const auto correspondence_count = static_cast<Eigen::Index>(args.integer("correspondences", 300, 0, 100000));
   const double correct_within_m = args.real("correct-within", 1.0, 1e-3, 1000.0);
   const PipelineOptions options = pipeline_options(args);  // validated even with --T
-  std::optional<Pipeline<>> pipeline;
+  std::optional<ModelPipeline> pipeline;
   if (!args.has("T")) pipeline.emplace(Model::load(resolve_model_path(args)), options);
   else if (args.has("weights")) std::fprintf(stderr, "eadreg view: --weights is not used with --T\n");
 
@@ -545,8 +545,8 @@ inline int cmd_view(const std::vector<std::string>& argv) {
   if (correspondence_count > 0) {
     // The registering pipeline's own sampler and detector (its levels come
     // from the model or --levels); with --T, the defaults.
-    const Preprocessor sampler = pipeline ? pipeline->sampler : Preprocessor{};
-    SuperpointDetector<UniformWeights> detector = pipeline ? pipeline->detector : SuperpointDetector<UniformWeights>{};
+    const Preprocessor sampler = pipeline ? pipeline->sampler() : Preprocessor{};
+    SuperpointDetector<UniformWeights> detector = pipeline ? pipeline->detector() : SuperpointDetector<UniformWeights>{};
     detector.sizes = {*std::max_element(detector.sizes.begin(), detector.sizes.end())};
     const PreprocessResult dense = sampler(source.xyz, options.seed);  // the pipeline's subset seed
     if (dense.voxels < static_cast<Eigen::Index>(options.min_points) ||

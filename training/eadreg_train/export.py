@@ -6,6 +6,7 @@ import torch
 from . import ddim, features
 from .model import folded_tensors
 from .stages import coarse_stage, fine_stage
+from .backbone import copy_backbone
 from .weights import WeightsFile
 
 GOLDEN_SOURCES = 64
@@ -23,16 +24,22 @@ def export_model(path, coarse_net, fine_net, cfg, args, D, levels, dataset):
     w.set_int('time_embedding_dim', cfg['time_dim'])
     w.set_string('descriptor_type', 'fpfh')
     w.set_int('descriptor_dim', D)
+    backbone = getattr(args, 'backbone', '')
+    if backbone:  # the learned backbone the dumps were made with (docs/detector.md)
+        source = WeightsFile.load(backbone)
+        if int(source.get('descriptor_dim')) != D:
+            raise SystemExit(f'{backbone}: descriptor_dim {source.get("descriptor_dim")}, the dumps hold {D}-d descriptors')
+        copy_backbone(source, w)
     w.set_int('feature_layout_version', features.FEATURE_LAYOUT_VERSION)
     w.set_float('fine_logit_scale', cfg['logit_scale'])
     for name, tensor in folded_tensors(coarse_net, 'coarse') + folded_tensors(fine_net, 'fine'):
         w.add_tensor(name, tensor)
     w.save(path)
     golden = path[:-5] + '.golden.eadw' if path.endswith('.eadw') else path + '.golden'
-    write_golden(golden, coarse_net, fine_net, cfg, args, levels, dataset)
+    write_golden(golden, coarse_net, fine_net, cfg, args, levels, dataset, backbone)
 
 
-def write_golden(path, coarse_net, fine_net, cfg, args, levels, dataset):
+def write_golden(path, coarse_net, fine_net, cfg, args, levels, dataset, backbone=''):
     """One pair through both stages, in eval mode, with every intermediate the
     C++ side must reproduce."""
     g = WeightsFile(path)
@@ -81,6 +88,11 @@ def write_golden(path, coarse_net, fine_net, cfg, args, levels, dataset):
         T[:3, :3] = record['R'][0].numpy()
         T[:3, 3] = record['t'][0].numpy()
         g.add_tensor('fine.T', T)
+    if backbone:  # the backbone's own golden vectors (train_backbone.py), replayed by the same test
+        golden = WeightsFile.load(backbone[:-5] + '.golden.eadw' if backbone.endswith('.eadw') else backbone + '.golden')
+        for name, array in golden.tensors.items():
+            if name.startswith('backbone_golden.'):
+                g.add_tensor(name, array)
     g.save(path)
 
 

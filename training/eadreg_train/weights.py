@@ -25,7 +25,9 @@ import zlib
 import numpy as np
 
 MAGIC = b"EADREGW\x00"
-VERSION = 1
+VERSION = 2  # 2 adds the learned backbone's `backbone.*` tensors; files without them stay version 1
+MIN_VERSION = 1
+BACKBONE_PREFIX = "backbone."
 ENDIAN_MARK = 0x01020304
 PREAMBLE_SIZE = 24
 CHECKSUM_SIZE = 4
@@ -141,10 +143,14 @@ class WeightsFile:
         self.tensors[name] = array
 
     # ---- bytes ----------------------------------------------------------------
+    def required_version(self):
+        """2 when a tensor is under `backbone.`, else 1 (as the C++ writer)."""
+        return 2 if any(n.startswith(BACKBONE_PREFIX) for n in self.tensors) else 1
+
     def serialize(self):
         out = bytearray()
         out += MAGIC
-        out += struct.pack("<IIQ", VERSION, ENDIAN_MARK, 0)  # file size patched below
+        out += struct.pack("<IIQ", self.required_version(), ENDIAN_MARK, 0)  # file size patched below
         out += struct.pack("<I", len(self.hyper))
         for key, (tag, value) in self.hyper.items():
             out += struct.pack("<I", len(key)) + key.encode("ascii") + struct.pack("<B", tag)
@@ -199,8 +205,8 @@ class WeightsFile:
         if size < MIN_FILE_SIZE:
             fail("file size", f"at least {MIN_FILE_SIZE} bytes (file too short)", f"{size} bytes")
         version, mark, declared = struct.unpack_from("<IIQ", data, 8)
-        if version != VERSION:
-            fail("format version", str(VERSION), str(version))
+        if not MIN_VERSION <= version <= VERSION:
+            fail("format version", f"{MIN_VERSION} to {VERSION}", str(version))
         if mark != ENDIAN_MARK:
             fail("endianness mark", "bytes 04 03 02 01", data[12:16].hex(" "))
         if declared != size:
@@ -270,6 +276,9 @@ class WeightsFile:
         for i in range(count):
             tname = read_name(f"tensor {i}")
             field = f"tensor {i} '{tname}'"
+            if version < 2 and tname.startswith(BACKBONE_PREFIX):
+                fail(field + " name", f"no backbone tensor in a format version {version} file",
+                     "one (backbone tensors need format version 2)")
             if any(r[0] == tname for r in records):
                 fail(field + " name", "a unique tensor name", "a duplicate of an earlier tensor")
             dtype = u("<B", field + " dtype")

@@ -341,6 +341,7 @@ inline Descriptors compute_fpfh(const KdTree3f& tree, const Points3f& normals, c
 /// descriptor and the uncertainty's maximum.
 struct FpfhDescriptor {
   static constexpr int dimension = detail::fpfh_dimension;
+  static constexpr const char* type_name = "fpfh";  ///< the model's descriptor_type
 
   NormalOptions normals{};            ///< 1 m, 32 nearest, facing the sensor at the origin
   std::size_t max_neighbours = 0;     ///< cap of the FPFH neighbourhood (0 = every point within radius)

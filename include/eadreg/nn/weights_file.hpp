@@ -37,7 +37,12 @@ static_assert(std::numeric_limits<float>::is_iec559 && std::numeric_limits<doubl
 /// Constants of the on-disk format (docs/weights-format.md).
 namespace weights_format {
 inline constexpr std::array<unsigned char, 8> magic{{'E', 'A', 'D', 'R', 'E', 'G', 'W', '\0'}};
-inline constexpr std::uint32_t version = 1;
+/// Version 2 adds the learned backbone's `backbone.*` tensors
+/// (docs/weights-format.md); a file without them is still written as
+/// version 1, so older readers keep reading FPFH models.
+inline constexpr std::uint32_t version = 2;
+inline constexpr std::uint32_t min_version = 1;
+inline constexpr const char* backbone_prefix = "backbone.";
 inline constexpr std::uint32_t endian_mark = 0x01020304u;  // stored little-endian: 04 03 02 01
 inline constexpr std::size_t preamble_size = 24;           // magic, version, endian mark, file size
 inline constexpr std::size_t checksum_size = 4;            // CRC-32 at the very end
@@ -313,8 +318,9 @@ class WeightsFile {
            std::to_string(size) + " bytes");
     }
     const std::uint32_t version = detail::load_u32(data + wf::offsets::version);
-    if (version != wf::version) {
-      fail("format version", std::to_string(wf::version) + " (the only version this reader supports)",
+    if (version < wf::min_version || version > wf::version) {
+      fail("format version",
+           std::to_string(wf::min_version) + " to " + std::to_string(wf::version) + " (the versions this reader supports)",
            std::to_string(version));
     }
     const std::uint32_t mark = detail::load_u32(data + wf::offsets::endian_mark);
@@ -335,6 +341,7 @@ class WeightsFile {
     const std::size_t payload_end = size - wf::checksum_size;  // header and data live before the checksum
 
     WeightsFile model(name);
+    model.version_ = version;
     detail::ByteReader reader(data, wf::offsets::entry_count, payload_end, name);
 
     // Hyper-parameters. The smallest entry (an empty string or list) is
@@ -411,6 +418,10 @@ class WeightsFile {
       t.name = read_name(reader, where, fail);
       const std::string field = where + " '" + t.name + "'";
       if (model.has_tensor(t.name)) fail(field + " name", "a unique tensor name", "a duplicate of an earlier tensor");
+      if (version < 2 && t.name.rfind(wf::backbone_prefix, 0) == 0) {
+        fail(field + " name", "no backbone tensor in a format version " + std::to_string(version) + " file",
+             "one (backbone tensors need format version 2)");
+      }
       const std::uint8_t dtype = reader.u8(field + " dtype");
       if (dtype != static_cast<std::uint8_t>(wf::DType::float32)) fail(field + " dtype", "1 (float32)", "tag " + std::to_string(dtype));
       const std::uint8_t rank = reader.u8(field + " rank");
@@ -501,7 +512,7 @@ class WeightsFile {
     namespace wf = weights_format;
     detail::ByteWriter w;
     for (unsigned char c : wf::magic) w.u8(c);
-    w.u32(wf::version);
+    w.u32(required_version());
     w.u32(wf::endian_mark);
     w.u64(0);  // file size, patched below
     w.u32(static_cast<std::uint32_t>(hyper_.size()));
@@ -564,6 +575,16 @@ class WeightsFile {
 
   /// The label used in error messages (the path for loaded files).
   const std::string& name() const { return name_; }
+  /// The format version the file was read with (the version it would be
+  /// written with, for an in-memory file).
+  std::uint32_t version() const { return version_ ? version_ : required_version(); }
+  /// 2 when a tensor is under `backbone.` (the learned backbone), else 1.
+  std::uint32_t required_version() const {
+    for (const Tensor& t : tensors_) {
+      if (t.name.rfind(weights_format::backbone_prefix, 0) == 0) return 2;
+    }
+    return 1;
+  }
 
   // ---- hyper-parameters ------------------------------------------------
   // Setting an existing key replaces its value and keeps its position.
@@ -739,6 +760,7 @@ class WeightsFile {
   }
 
   std::string name_ = "<in-memory weights>";
+  std::uint32_t version_ = 0;  // 0: in memory, not read from bytes
   std::vector<std::pair<std::string, HyperValue>> hyper_;
   std::unordered_map<std::string, std::size_t> hyper_index_;
   std::vector<Tensor> tensors_;

@@ -24,6 +24,7 @@
 #include "eadreg/features/degeneracy.hpp"
 #include "eadreg/features/fpfh.hpp"
 #include "eadreg/features/ground.hpp"
+#include "eadreg/features/learned_backbone.hpp"
 #include "eadreg/features/normals.hpp"
 #include "eadreg/gmm/bgmm_filter.hpp"
 #include "eadreg/pipeline/model.hpp"
@@ -133,6 +134,16 @@ inline double elapsed_ms(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
 }
 template <class T, class = void>
+struct has_detect_and_describe : std::false_type {};
+template <class T>
+struct has_detect_and_describe<T, std::void_t<decltype(std::declval<const T&>().detect_and_describe(
+                                      std::declval<const Points3f&>(), std::declval<const KdTree3f&>(),
+                                      std::declval<const std::vector<std::size_t>&>()))>> : std::true_type {};
+template <class T, class = void>
+struct has_bind : std::false_type {};
+template <class T>
+struct has_bind<T, std::void_t<decltype(std::declval<T&>().bind(std::declval<const WeightsFile&>()))>> : std::true_type {};
+template <class T, class = void>
 struct has_compute_levels : std::false_type {};
 template <class T>
 struct has_compute_levels<T, std::void_t<decltype(std::declval<const T&>().compute_levels(
@@ -161,6 +172,18 @@ CloudFeatures describe_cloud(const Points3f& raw, std::uint64_t seed, const Samp
   auto t1 = clock::now();
   f.preprocess_ms = detail::elapsed_ms(t0);
   if (f.degeneracy.degenerate) return f;
+  if constexpr (detail::has_detect_and_describe<Descriptor>::value) {
+    // A learned backbone detects its superpoints from its own σ (features/learned_backbone.hpp).
+    DetectedLevels d = descriptor.detect_and_describe(f.dense, *f.dense_tree, detector.sizes);
+    f.levels.resize(d.levels.size());
+    for (std::size_t l = 0; l < d.levels.size(); ++l) {
+      f.levels[l].points = std::move(d.levels[l].points);
+      f.levels[l].descriptors = std::move(d.sets[l].descriptors);
+      f.levels[l].uncertainties = std::move(d.sets[l].uncertainty);
+    }
+    f.detector_ms = d.detector_ms;
+    f.descriptor_ms = d.descriptor_ms;
+  } else {
   std::vector<SuperpointLevel> levels = detector(f.dense);
   f.detector_ms = detail::elapsed_ms(t1);
   auto t2 = clock::now();
@@ -186,6 +209,7 @@ CloudFeatures describe_cloud(const Points3f& raw, std::uint64_t seed, const Samp
     f.levels[l].uncertainties = std::move(sets[l].uncertainty);
   }
   f.descriptor_ms = detail::elapsed_ms(t2);
+  }
   return f;
 }
 
@@ -209,10 +233,15 @@ class Pipeline {
       : options(std::move(opts)), model_(std::move(model)) {
     if (!model_) throw invalid_argument("Pipeline: no model given");
     const auto& h = model_->hyper();
-    if (h.descriptor_dim != Descriptor::dimension) {
+    if (h.descriptor_type != Descriptor::type_name) {
+      throw invalid_argument("Pipeline: the model was trained on '" + h.descriptor_type + "' descriptors, this pipeline computes '" +
+                             Descriptor::type_name + "' ones");
+    }
+    if constexpr (detail::has_bind<Descriptor>::value) descriptor.bind(model_->weights());
+    if (h.descriptor_dim != descriptor_dimension(descriptor)) {
       throw invalid_argument("Pipeline: the model was trained on " + std::to_string(h.descriptor_dim) + "-d " +
                              h.descriptor_type + " descriptors, this pipeline computes " +
-                             std::to_string(Descriptor::dimension) + "-d ones");
+                             std::to_string(descriptor_dimension(descriptor)) + "-d ones");
     }
     detector.sizes = options.levels.empty() ? h.levels : options.levels;
     if (detector.sizes.size() < 2) throw invalid_argument("Pipeline: need a coarse and at least one fine level");

@@ -1,0 +1,113 @@
+#pragma once
+// LearnedDescriptor: the learned detector/descriptor policy beside
+// FpfhDescriptor (docs/detector.md). It picks M candidates by plain FPS,
+// runs the backbone (nn/backbone_net.hpp) on them, and detects the
+// superpoints of every level by weighted FPS over the candidates with
+// w = 1/(σ + 1e-5) (paper §3.1); a superpoint's descriptor is its
+// candidate's and its u (eq. 5) is σ.
+#include <chrono>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "eadreg/core/error.hpp"
+#include "eadreg/core/types.hpp"
+#include "eadreg/features/fpfh.hpp"
+#include "eadreg/features/normals.hpp"
+#include "eadreg/nn/backbone_net.hpp"
+#include "eadreg/nn/weights_file.hpp"
+#include "eadreg/sampling/superpoints.hpp"
+#include "eadreg/sampling/wfps.hpp"
+#include "eadreg/search/kdtree.hpp"
+
+namespace eadreg {
+
+/// Candidates by plain FPS and their neighbour tables. kNN and FPS are
+/// rotation invariant, so training may rotate whole clouds without
+/// recomputing them (`eadreg dump --dense`).
+inline BackboneGraph backbone_graph(const Points3f& dense, const KdTree3f& tree, std::size_t candidates, std::size_t local_k,
+                                    std::size_t context_k) {
+  if (dense.cols() != tree.size()) {
+    throw invalid_argument("backbone_graph: the tree holds " + std::to_string(tree.size()) + " points but the dense cloud " +
+                           std::to_string(dense.cols()));
+  }
+  if (candidates > static_cast<std::size_t>(dense.cols()) || local_k > static_cast<std::size_t>(dense.cols())) {
+    throw invalid_argument("backbone_graph: " + std::to_string(candidates) + " candidates and " + std::to_string(local_k) +
+                           " local neighbours need at least as many points, the dense cloud has " +
+                           std::to_string(dense.cols()));
+  }
+  if (context_k > candidates || context_k == 0 || local_k == 0) {
+    throw invalid_argument("backbone_graph: need 1 <= context_k (" + std::to_string(context_k) + ") <= candidates (" +
+                           std::to_string(candidates) + ") and local_k >= 1");
+  }
+  BackboneGraph g;
+  g.candidates = weighted_farthest_point_sampling(dense, nullptr, candidates);
+  g.candidate_points.resize(3, static_cast<Eigen::Index>(candidates));
+  for (std::size_t i = 0; i < candidates; ++i) g.candidate_points.col(static_cast<Eigen::Index>(i)) = dense.col(g.candidates[i]);
+  Eigen::MatrixXf d2;
+  tree.knn_batch(g.candidate_points, local_k, g.local, d2);
+  const KdTree3f candidate_tree(g.candidate_points);
+  candidate_tree.knn_batch(g.candidate_points, context_k, g.context, d2);
+  return g;
+}
+
+/// Superpoints of every level with their descriptors, as describe_cloud()
+/// stores them (pipeline/pipeline.hpp).
+struct DetectedLevels {
+  std::vector<SuperpointLevel> levels;  ///< indices into the dense cloud
+  std::vector<DescriptorSet> sets;      ///< descriptors D x N and u = σ per level
+  double detector_ms = 0, descriptor_ms = 0;
+};
+
+struct LearnedDescriptor {
+  static constexpr const char* type_name = "learned";
+
+  std::shared_ptr<const BackboneNet> net;
+  NormalOptions normals{};  ///< the ground mask's normals only (features/ground.hpp)
+
+  /// Builds the network from a model's `backbone.*` tensors.
+  void bind(const WeightsFile& weights) { net = std::make_shared<const BackboneNet>(BackboneNet::from_weights(weights)); }
+  int dimension() const { return static_cast<int>(require_net().dimension()); }
+
+  /// Candidates, backbone and σ-weighted FPS for levels of `sizes`
+  /// superpoints (coarse first; nested as SuperpointDetector nests them).
+  DetectedLevels detect_and_describe(const Points3f& dense, const KdTree3f& tree, const std::vector<std::size_t>& sizes) const {
+    using clock = std::chrono::steady_clock;
+    const BackboneNet& n = require_net();
+    const auto t0 = clock::now();
+    const BackboneGraph graph = backbone_graph(dense, tree, n.candidates(), n.local_k(), n.context_k());
+    const auto t1 = clock::now();
+    const BackboneOutput out = n.forward(dense, graph);
+    const auto t2 = clock::now();
+    SuperpointDetector<GivenWeights> detector;
+    detector.sizes = sizes;
+    detector.wfps.weights.sigma_per_point = out.sigma;
+    std::vector<SuperpointLevel> picked = detector(graph.candidate_points);
+    DetectedLevels d;
+    for (SuperpointLevel& level : picked) {
+      DescriptorSet set;
+      set.descriptors.resize(out.descriptors.rows(), static_cast<Eigen::Index>(level.indices.size()));
+      set.uncertainty.resize(static_cast<Eigen::Index>(level.indices.size()));
+      for (std::size_t j = 0; j < level.indices.size(); ++j) {
+        const auto i = static_cast<Eigen::Index>(level.indices[j]);  // into the candidates
+        set.descriptors.col(static_cast<Eigen::Index>(j)) = out.descriptors.col(i);
+        set.uncertainty(static_cast<Eigen::Index>(j)) = out.sigma(i);
+        level.indices[j] = graph.candidates[level.indices[j]];
+      }
+      d.sets.push_back(std::move(set));
+    }
+    d.levels = std::move(picked);
+    const auto ms = [](clock::time_point a, clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
+    d.descriptor_ms = ms(t1, t2);
+    d.detector_ms = ms(t0, t1) + ms(t2, clock::now());
+    return d;
+  }
+
+ private:
+  const BackboneNet& require_net() const {
+    if (!net) throw invalid_argument("LearnedDescriptor: no backbone loaded (bind() it to a model with backbone.* tensors)");
+    return *net;
+  }
+};
+
+}  // namespace eadreg
