@@ -115,7 +115,8 @@ int cmd_register(const std::vector<std::string>& argv) {
   }
   // Every option is checked before a scan is read.
   const eadreg::PipelineOptions options = eadreg::cli::pipeline_options(args);
-  const eadreg::Pipeline<> pipeline(eadreg::cli::load_model(eadreg::cli::resolve_model_path(args)), options);
+  // FPFH or the learned backbone, as the model says.
+  const eadreg::ModelPipeline pipeline(eadreg::cli::load_model(eadreg::cli::resolve_model_path(args)), options);
   eadreg::cli::check_pipeline_options(pipeline);
   const auto source = eadreg::io::read_point_cloud(args.positional()[0], kScanPolicy);
   const auto target = eadreg::io::read_point_cloud(args.positional()[1], kScanPolicy);
@@ -200,7 +201,7 @@ int cmd_eval(const std::vector<std::string>& argv) {
   const eadreg::PipelineOptions options = eadreg::cli::pipeline_options(args);
   std::unique_ptr<OutputFile> json_out;
   if (args.has("json")) json_out = std::make_unique<OutputFile>(args.get("json", ""));
-  const eadreg::Pipeline<> pipeline(eadreg::cli::load_model(eadreg::cli::resolve_model_path(args)), options);
+  const eadreg::ModelPipeline pipeline(eadreg::cli::load_model(eadreg::cli::resolve_model_path(args)), options);
   eadreg::cli::check_pipeline_options(pipeline);
   std::vector<eadreg::cli::PairJob> jobs = eadreg::cli::pair_jobs(args);
   if (limit > 0 && jobs.size() > limit) jobs.resize(limit);
