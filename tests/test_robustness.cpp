@@ -516,8 +516,8 @@ TEST_CASE("robustness: weights file truncated, corrupted, of the wrong version o
   }
   SECTION("wrong version") {
     std::vector<unsigned char> bad = good;
-    bad[8] = 2;  // format version, u32 little-endian at offset 8
-    load_fails_with(bad, "format version: expected 1");
+    bad[8] = 3;  // format version, u32 little-endian at offset 8 (1 and 2 are read)
+    load_fails_with(bad, "format version: expected 1 to 2");
   }
   SECTION("wrong shapes") {
     const eadreg::WeightsFile fixture = eadreg_test::fixture_weights();
