@@ -26,7 +26,7 @@ constexpr io::NonFinite kScanPolicy = io::NonFinite::drop_where_allowed;
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "min-consistent", "retry-K", "fine-state"};
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "min-consistent", "retry-K", "fine-state", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak"};
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
@@ -143,6 +143,12 @@ inline PipelineOptions pipeline_options(const Args& args) {
     }
     o.fine_state = fine_state_from_string(state);
   }
+  // Thresholds of the superpoint verifier (the final check without the dense refinement).
+  SuperpointVerifierOptions& v = o.superpoint_check;
+  if (args.has("verify-confidence")) v.min_fine_confidence = args.real("verify-confidence", v.min_fine_confidence, 0.0, 1.0);
+  if (args.has("verify-inliers")) v.min_inlier_ratio = args.real("verify-inliers", v.min_inlier_ratio, 0.0, 1.0);
+  if (args.has("verify-structure")) v.min_structure_ratio = args.real("verify-structure", v.min_structure_ratio, 0.0, 1.0);
+  if (args.has("verify-weak")) v.min_weak_direction = args.real("verify-weak", v.min_weak_direction, 0.0, 1.0);
   if (args.has("min-consistent")) o.min_consistent = static_cast<int>(args.integer("min-consistent", 4, 1, 10000));
   if (args.has("icp-normal-radius")) {
     o.dense_normals.neighbourhood.radius = static_cast<float>(args.real("icp-normal-radius", 3.0, 0.05, 100.0));

@@ -49,6 +49,8 @@ const char* kPipelineUsage =
     "                  --support-gate M (ranking them) --icp-normal-radius R --icp-normal-neighbours N\n"
     "                  --min-consistent N --retry-K n (0: no retry) --seed S\n"
     "                  --fine-state real|zero|noise (what F_f sees as C_t; zero/noise are ablations)\n"
+    "                  --verify-confidence C --verify-inliers R --verify-structure R --verify-weak R\n"
+    "                  (the final check without dense refinement, paper preset: docs/result.md)\n"
     "scans: KITTI .bin, .ply or .pcd (NaN points of a PCD are dropped and counted)\n"
     "model: --weights F, else $EADREG_MODEL, else the installed or source-tree models/eadreg.eadw\n";
 

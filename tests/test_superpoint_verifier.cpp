@@ -1,0 +1,79 @@
+// SuperpointVerifier (the final check without dense refinement) on a
+// synthetic yard: ground, two finite walls and a box. The right answer
+// passes; an answer that only lays ground on ground, one off the surfaces,
+// and one the fine network does not trust are rejected with their reason.
+#include <catch2/catch.hpp>
+
+#include <random>
+
+#include <eadreg/solver/superpoint_verifier.hpp>
+
+namespace {
+
+eadreg::Points3f yard() {
+  std::vector<Eigen::Vector3f> p;
+  for (float x = -20; x <= 20; x += 0.4f)
+    for (float y = -20; y <= 20; y += 0.4f) p.emplace_back(x, y, 0.0f);  // ground
+  for (float y = -6; y <= 6; y += 0.3f)
+    for (float z = 0.3f; z <= 4; z += 0.3f) p.emplace_back(8.0f, y, z);  // wall facing x
+  for (float x = -6; x <= 2; x += 0.3f)
+    for (float z = 0.3f; z <= 4; z += 0.3f) p.emplace_back(x, -7.0f, z);  // wall facing y
+  for (float x = -3; x <= -1; x += 0.3f)
+    for (float z = 0.3f; z <= 2; z += 0.3f) p.emplace_back(x, 3.0f, z);  // a box side
+  eadreg::Points3f out(3, static_cast<Eigen::Index>(p.size()));
+  for (std::size_t i = 0; i < p.size(); ++i) out.col(static_cast<Eigen::Index>(i)) = p[i];
+  return out;
+}
+
+/// Every 10th point, off-ground points twice as often: a stand-in for WFPS superpoints.
+eadreg::Points3f superpoints(const eadreg::Points3f& dense) {
+  std::vector<Eigen::Index> keep;
+  for (Eigen::Index i = 0; i < dense.cols(); ++i)
+    if (i % (dense(2, i) > 0.1f ? 5 : 10) == 0) keep.push_back(i);
+  eadreg::Points3f out(3, static_cast<Eigen::Index>(keep.size()));
+  for (std::size_t j = 0; j < keep.size(); ++j) out.col(static_cast<Eigen::Index>(j)) = dense.col(keep[j]);
+  return out;
+}
+
+eadreg::Transform shifted(double x, double y, double z) {
+  eadreg::Transform T = eadreg::Transform::Identity();
+  T.block<3, 1>(0, 3) = Eigen::Vector3d(x, y, z);
+  return T;
+}
+
+}  // namespace
+
+TEST_CASE("superpoint verifier: the right answer passes", "[verifier]") {
+  const eadreg::Points3f dense = yard();
+  const eadreg::KdTree3f tree(dense);
+  const eadreg::Points3f sp = superpoints(dense);
+  const eadreg::SuperpointCheck c = eadreg::SuperpointVerifier{}.check(sp, eadreg::Transform::Identity(), tree, sp, 0.9);
+  INFO(c.message);
+  CHECK(c.ok);
+  CHECK(c.inlier_ratio > 0.99);
+  CHECK(c.structure_ratio > 0.2);
+  CHECK(c.weak_direction > 0.02);
+}
+
+TEST_CASE("superpoint verifier: wrong answers and distrusted ones are rejected", "[verifier]") {
+  const eadreg::Points3f dense = yard();
+  const eadreg::KdTree3f tree(dense);
+  const eadreg::Points3f sp = superpoints(dense);
+  const eadreg::SuperpointVerifier verifier;
+  // Far along the ground: the ground still finds ground, the walls find nothing.
+  const eadreg::SuperpointCheck along = verifier.check(sp, shifted(30.0, 25.0, 0.0), tree, sp, 0.9);
+  CHECK_FALSE(along.ok);
+  CHECK(along.structure_ratio < 0.01);
+  // Lifted off every surface.
+  const eadreg::SuperpointCheck lifted = verifier.check(sp, shifted(0.0, 0.0, 6.0), tree, sp, 0.9);
+  CHECK_FALSE(lifted.ok);
+  CHECK(lifted.inlier_ratio < 0.05);
+  CHECK(lifted.message.find("target surface") != std::string::npos);
+  // The right geometry, but the fine network gives it no confidence.
+  const eadreg::SuperpointCheck distrusted = verifier.check(sp, eadreg::Transform::Identity(), tree, sp, 0.01);
+  CHECK_FALSE(distrusted.ok);
+  CHECK(distrusted.message.find("confidence") != std::string::npos);
+  eadreg::SuperpointVerifier bad;
+  bad.options.gate_m = 0.0;
+  CHECK_THROWS_AS(bad.check(sp, eadreg::Transform::Identity(), tree, sp, 0.9), eadreg::invalid_argument);
+}
