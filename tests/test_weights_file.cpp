@@ -293,6 +293,7 @@ TEST_CASE("weights file: round trip keeps entries, tensors and their order", "[w
   const eadreg::WeightsFile loaded = eadreg::WeightsFile::load(path);
   CHECK(loaded.serialize() == bytes);
   CHECK(loaded.name() == path);
+  CHECK_THROWS_AS(eadreg::WeightsFile::load(dir.string()), eadreg::io_error);  // a directory
   std::filesystem::remove_all(dir);
   CHECK_THROWS_AS(eadreg::WeightsFile::load(path), eadreg::io_error);
 }

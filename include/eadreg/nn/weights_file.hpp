@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/io/parse_util.hpp"
 
 namespace eadreg {
 
@@ -291,11 +292,11 @@ class WeightsFile {
   /// Reads and validates a file; io_error when it cannot be read,
   /// format_error when its contents are malformed.
   static WeightsFile load(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw io_error(path + ": cannot open weights file for reading");
-    const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (in.bad()) throw io_error(path + ": read error");
-    return parse(bytes.data(), bytes.size(), path);
+    // Regular files only, read up to their size: a directory, a FIFO or
+    // /dev/zero is an io_error naming the path, not a stream exception or a
+    // read without end.
+    const std::string bytes = io::read_regular_file(path);
+    return parse(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size(), path);
   }
 
   /// Validates and decodes `size` bytes; `name` labels error messages.
