@@ -27,6 +27,12 @@ struct ModelHyperParameters {
   std::string descriptor_type = "fpfh";
   int descriptor_dim = 33;
   double fine_logit_scale = 1.0;    ///< softmax(scale * C^_0) gives the fine weights (eq. 14)
+  /// The superpoint verifier's thresholds calibrated for this model
+  /// (training/calibrate_verifier.py, docs/result.md); negative: not calibrated.
+  double verify_min_fine_confidence = -1.0;
+  double verify_min_inlier_ratio = -1.0;
+  double verify_min_structure_ratio = -1.0;
+  double verify_min_weak_direction = -1.0;
 };
 
 class Model {
@@ -67,6 +73,10 @@ class Model {
     hyper_.descriptor_type = f.get_string("descriptor_type");
     hyper_.descriptor_dim = static_cast<int>(f.get_int("descriptor_dim"));
     hyper_.fine_logit_scale = f.get_float("fine_logit_scale", 1.0);
+    hyper_.verify_min_fine_confidence = f.get_float("verify_min_fine_confidence", -1.0);
+    hyper_.verify_min_inlier_ratio = f.get_float("verify_min_inlier_ratio", -1.0);
+    hyper_.verify_min_structure_ratio = f.get_float("verify_min_structure_ratio", -1.0);
+    hyper_.verify_min_weak_direction = f.get_float("verify_min_weak_direction", -1.0);
     const auto layout = f.get_int("feature_layout_version");
     if (layout != kFeatureLayoutVersion) {
       throw format_error(f.name() + ": feature_layout_version: expected " + std::to_string(kFeatureLayoutVersion) +

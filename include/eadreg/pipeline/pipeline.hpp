@@ -519,7 +519,15 @@ class Pipeline {
       // Without the dense refinement the fine superpoints are checked instead.
       t = clock::now();
       const double confidence = options.only_coarse ? r.coarse_confidence : r.fine_confidence;
-      const SuperpointCheck check = SuperpointVerifier{options.superpoint_check}.check(
+      // Thresholds the caller left negative come from the model's calibration.
+      SuperpointVerifierOptions thresholds = options.superpoint_check;
+      const auto& h = model_->hyper();
+      const auto calibrate = [](double& set, double calibrated) { if (set < 0.0) set = calibrated; };
+      calibrate(thresholds.min_fine_confidence, h.verify_min_fine_confidence);
+      calibrate(thresholds.min_inlier_ratio, h.verify_min_inlier_ratio);
+      calibrate(thresholds.min_structure_ratio, h.verify_min_structure_ratio);
+      calibrate(thresholds.min_weak_direction, h.verify_min_weak_direction);
+      const SuperpointCheck check = SuperpointVerifier{thresholds}.check(
           src.levels.back().points, r.T_target_source, *tgt.dense_tree, tgt.levels.back().points, confidence);
       r.inlier_ratio = check.inlier_ratio;
       r.structure_ratio = check.structure_ratio;

@@ -16,10 +16,16 @@ namespace eadreg {
 struct SuperpointVerifierOptions {
   double gate_m = 0.5;              ///< a warped superpoint is an inlier within this of a dense target point
   NormalOptions normals{Neighbourhood{1.0f, 16}};  ///< target surface normals at the inliers
-  double min_fine_confidence = 0.3; ///< mean confidence of the last fine step
-  double min_inlier_ratio = 0.3;
-  double min_structure_ratio = 0.06;  ///< inliers on target surfaces off the ground (|n_z| < 0.7)
-  double min_weak_direction = 0.02;   ///< inliers on target surfaces facing the least constrained direction
+  /// Thresholds; negative means the model's calibration (Pipeline), and
+  /// without one the fallback below.
+  double min_fine_confidence = -1.0;  ///< mean confidence of the last fine step
+  double min_inlier_ratio = -1.0;
+  double min_structure_ratio = -1.0;  ///< inliers on target surfaces off the ground (|n_z| < 0.7)
+  double min_weak_direction = -1.0;   ///< inliers on target surfaces facing the least constrained direction
+  static constexpr double fallback_fine_confidence = 0.3;
+  static constexpr double fallback_inlier_ratio = 0.3;
+  static constexpr double fallback_structure_ratio = 0.06;
+  static constexpr double fallback_weak_direction = 0.02;
 };
 
 struct SuperpointCheck {
@@ -68,13 +74,15 @@ struct SuperpointVerifier {
     c.structure_ratio = static_cast<double>(structure) / total;
     c.weak_direction = static_cast<double>(along) / total;
     const auto percent = [](double x) { return std::to_string(x * 100.0) + "%"; };
-    if (fine_confidence < options.min_fine_confidence) {
+    const auto threshold = [](double set, double fallback) { return set >= 0.0 ? set : fallback; };
+    using O = SuperpointVerifierOptions;
+    if (fine_confidence < threshold(options.min_fine_confidence, O::fallback_fine_confidence)) {
       c.message = "the fine stage's mean confidence is " + std::to_string(fine_confidence);
-    } else if (c.inlier_ratio < options.min_inlier_ratio) {
+    } else if (c.inlier_ratio < threshold(options.min_inlier_ratio, O::fallback_inlier_ratio)) {
       c.message = "only " + percent(c.inlier_ratio) + " of the fine superpoints lie on a target surface";
-    } else if (c.structure_ratio < options.min_structure_ratio) {
+    } else if (c.structure_ratio < threshold(options.min_structure_ratio, O::fallback_structure_ratio)) {
       c.message = "only " + percent(c.structure_ratio) + " of the fine superpoints lie on a target surface off the ground";
-    } else if (c.weak_direction < options.min_weak_direction) {
+    } else if (c.weak_direction < threshold(options.min_weak_direction, O::fallback_weak_direction)) {
       c.message = "only " + percent(c.weak_direction) +
                   " of the fine superpoints lie on surfaces facing the least constrained direction (a straight street?)";
     } else {

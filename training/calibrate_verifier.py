@@ -1,0 +1,63 @@
+#!/usr/bin/env python3
+"""Calibrates the superpoint verifier (the final check without dense
+refinement, solver/superpoint_verifier.hpp) for one model and writes its
+thresholds into the model file as verify_* hyper-parameters:
+    /usr/bin/python3 training/calibrate_verifier.py MODEL EVAL.json [EVAL.json ...]
+The eval files come from `eadreg eval --preset paper --json` on pairs the
+model was not trained on (docs/result.md). Of the threshold sets under which
+no wrong answer would pass all four checks, the one passing the most right
+answers is kept."""
+import argparse
+import itertools
+import json
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from eadreg_train.weights import WeightsFile  # noqa: E402
+
+KEYS = [('fine_confidence', 'verify_min_fine_confidence'), ('inlier_ratio', 'verify_min_inlier_ratio'),
+        ('structure_ratio', 'verify_min_structure_ratio'), ('weak_direction_support', 'verify_min_weak_direction')]
+
+
+def main():
+    a = argparse.ArgumentParser(description=__doc__)
+    a.add_argument('model')
+    a.add_argument('evals', nargs='+')
+    a.add_argument('--dry-run', action='store_true', help='print, do not write the model')
+    args = a.parse_args()
+    pairs = [p for path in args.evals for p in json.load(open(path))['per_pair'] if p.get('status') != 'error']
+    values = np.array([[p[k] for k, _ in KEYS] for p in pairs])
+    right = np.array([bool(p['success']) for p in pairs])
+    if right.all() or not right.any():
+        raise SystemExit(f'need right and wrong answers to calibrate, found {right.sum()} right of {len(pairs)}')
+    # Candidate thresholds: 0 and quantiles of the right answers' values.
+    grids = [np.unique(np.concatenate([[0.0], np.quantile(values[right, j], np.linspace(0, 0.5, 26))])) for j in range(len(KEYS))]
+    best = None
+    for combo in itertools.product(*grids):
+        passes = (values >= np.array(combo)).all(axis=1)
+        if passes[~right].any():
+            continue
+        n = int(passes[right].sum())
+        if best is None or n > best[0] or (n == best[0] and sum(combo) < sum(best[1])):
+            best = (n, combo)
+    if best is None:
+        raise SystemExit('no threshold set keeps every wrong answer out')
+    print(f'{len(pairs)} pairs, {right.sum()} right, {(~right).sum()} wrong; {best[0]} right answers pass, 0 wrong')
+    for (field, key), value, j in zip(KEYS, best[1], range(len(KEYS))):
+        wrong_max = values[~right, j].max()
+        print(f'  {key} = {value:.4f}   (right: min {values[right, j].min():.3f}, median {np.median(values[right, j]):.3f}; '
+              f'wrong: max {wrong_max:.3f}, median {np.median(values[~right, j]):.3f})')
+    if args.dry_run:
+        return
+    w = WeightsFile.load(args.model)
+    for (_, key), value in zip(KEYS, best[1]):
+        w.set_float(key, float(value))
+    w.save(args.model)
+    print(f'wrote {args.model}')
+
+
+if __name__ == '__main__':
+    main()
