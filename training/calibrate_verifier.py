@@ -34,7 +34,7 @@ def main():
     if right.all() or not right.any():
         raise SystemExit(f'need right and wrong answers to calibrate, found {right.sum()} right of {len(pairs)}')
     # Candidate thresholds: 0 and quantiles of the right answers' values.
-    grids = [np.unique(np.concatenate([[0.0], np.quantile(values[right, j], np.linspace(0, 0.5, 26))])) for j in range(len(KEYS))]
+    grids = [np.unique(np.concatenate([[0.0], np.quantile(values[right, j], np.linspace(0, 1, 26))])) for j in range(len(KEYS))]
     best = None
     for combo in itertools.product(*grids):
         passes = (values >= np.array(combo)).all(axis=1)
