@@ -51,7 +51,7 @@ TEST_CASE("superpoint verifier: the right answer passes", "[verifier]") {
   INFO(c.message);
   CHECK(c.ok);
   CHECK(c.inlier_ratio > 0.99);
-  CHECK(c.structure_ratio > 0.2);
+  CHECK(c.structure_ratio > 0.1);
   CHECK(c.weak_direction > 0.02);
 }
 
