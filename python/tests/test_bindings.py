@@ -232,7 +232,7 @@ def test_api(args):
 
     # options(): every keyword align() takes, with the preset's values.
     kitti, paper = eadreg.options("kitti"), eadreg.options("paper")
-    assert kitti["levels"] == [1024, 1024] and paper["levels"] == [256, 512, 1024]
+    assert kitti["levels"] == [1024, 1024] and paper["levels"] == []
     assert kitti["dense_refinement"] and not paper["dense_refinement"] and kitti["threads"] == 1
     for name in kitti:
         if name != "threads":
