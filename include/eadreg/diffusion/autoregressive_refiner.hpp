@@ -28,8 +28,6 @@ struct FineLevelResult {
   std::vector<Transform> step_transforms;             ///< accumulated transform after each step (eq. 15)
   std::vector<Eigen::MatrixXf> step_denoised;         ///< C^_0 of each step (K x N), for inspection and parity tests
   Eigen::VectorXf confidence;                         ///< per source superpoint, of the last step
-  Points3f fused_points;                              ///< eq. 14's fused targets of the last step (target frame)
-  Points3f warped_points;                             ///< the source as the last step saw it (before its own ΔT)
   double mean_confidence = 0.0;                       ///< of the last step
   bool degenerate = false;                            ///< a step's solver failed; the level stopped there
   std::string message;
@@ -120,8 +118,6 @@ class AutoregressiveDdimRefiner {
       result.step_denoised.push_back(out.logits);
       result.confidence = out.confidence;
       result.mean_confidence = out.confidence.mean();
-      result.fused_points = std::move(fused);
-      result.warped_points = warped;
       x_t = scheduler.step(x_t, out.logits, t, t_prev, settings.eta, rng);  // lines 9-10
     }
     result.T_target_source = T;
