@@ -355,3 +355,157 @@ TEST_CASE("sim: a written sequence reads back through the KITTI reader with the 
   CHECK(fs::file_size(root / "sequences" / "07" / "labels" / "000012.label") == 4 * scan.size());
   fs::remove_all(root);
 }
+
+// --- indoor scenes and the handheld trajectory ---------------------------------
+
+namespace {
+
+sim::SimConfig indoor_handheld(std::uint64_t seed, sim::SensorKind sensor) {
+  sim::SimConfig cfg;
+  cfg.seed = seed;
+  cfg.style = sim::SceneStyle::indoor;
+  cfg.trajectory = sim::TrajectoryKind::handheld;
+  cfg.sensor = sensor;
+  return cfg;
+}
+
+// True when the point lies inside the primitive (at its reference time).
+bool inside(const sim::Primitive& p, const Eigen::Vector3d& q) {
+  if (q.z() < p.z0 || q.z() > p.z1) return false;
+  const double dx = q.x() - p.cx, dy = q.y() - p.cy;
+  if (p.shape == sim::Shape::cylinder) return dx * dx + dy * dy <= p.hx * p.hx;
+  const double lx = p.cos_yaw * dx + p.sin_yaw * dy, ly = -p.sin_yaw * dx + p.cos_yaw * dy;
+  if (p.shape == sim::Shape::box) return std::abs(lx) <= p.hx && std::abs(ly) <= p.hy;
+  const double hz = 0.5 * (p.z1 - p.z0), lz = q.z() - 0.5 * (p.z0 + p.z1);
+  return lx * lx / (p.hx * p.hx) + ly * ly / (p.hy * p.hy) + lz * lz / (hz * hz) <= 1.0;
+}
+
+}  // namespace
+
+TEST_CASE("sim: indoor scenes give room-sized scans with floor, walls and ceiling for every sensor", "[sim][indoor]") {
+  for (sim::SensorKind kind : {sim::SensorKind::hdl64e, sim::SensorKind::vlp32c, sim::SensorKind::vlp16,
+                               sim::SensorKind::os1_128}) {
+    sim::Simulator simulator(indoor_handheld(31, kind));
+    const sim::SimulatedScan scan = simulator.scan(0);
+    const sim::SensorModel& s = simulator.sensor();
+    INFO(s.name << ": " << scan.size() << " points");
+    // Walls all round: most rays return (the rest leave through doorways or drop out).
+    CHECK(scan.size() > static_cast<std::size_t>(0.6 * s.rings() * s.azimuth_steps));
+    std::size_t floor = 0, ceiling = 0, wall = 0, near = 0, outdoor = 0;
+    for (std::size_t i = 0; i < scan.size(); ++i) {
+      const sim::PointLabel l = scan.label[i];
+      floor += l == sim::PointLabel::floor ? 1 : 0;
+      ceiling += l == sim::PointLabel::ceiling ? 1 : 0;
+      wall += l == sim::PointLabel::wall ? 1 : 0;
+      near += scan.xyz.col(static_cast<Eigen::Index>(i)).norm() < 20.0f ? 1 : 0;
+      outdoor += l == sim::PointLabel::road || l == sim::PointLabel::vegetation || sim::is_moving(l) ? 1 : 0;
+    }
+    CHECK(outdoor == 0);
+    CHECK(floor > scan.size() / 50);
+    CHECK(wall > scan.size() / 3);
+    CHECK(near > scan.size() * 8 / 10);  // room-sized: a few far returns through aligned doorways
+    // Upward beams meet the ceiling where the walls are far enough (near
+    // walls stop a 15-degree beam before it climbs the 1.2-1.9 m above the sensor).
+    if (s.max_elevation_deg() > 10.0) CHECK(ceiling > 0);
+  }
+  CHECK(sim::parse_style("indoor") == sim::SceneStyle::indoor);
+  CHECK(sim::style_name(sim::SceneStyle::indoor) == "indoor");
+}
+
+TEST_CASE("sim: the handheld trajectory walks with pauses, turns about all axes and stays in free space", "[sim][indoor]") {
+  for (std::uint64_t seed : {41u, 42u}) {
+    sim::SimConfig cfg = indoor_handheld(seed, sim::SensorKind::vlp16);
+    sim::Simulator simulator(cfg);
+    const sim::Trajectory& traj = simulator.trajectory();
+    REQUIRE(traj.kind() == sim::TrajectoryKind::handheld);
+    double max_step = 0.0, yaw_lo = 1e9, yaw_hi = -1e9, pitch_lo = 1e9, pitch_hi = -1e9, roll_lo = 1e9, roll_hi = -1e9;
+    int paused = 0, walking = 0, collisions = 0;
+    std::vector<sim::Primitive> prims;
+    Eigen::Vector3d last = simulator.T_world_sensor(0).topRightCorner<3, 1>();
+    for (int f = 1; f <= 1200; ++f) {  // two minutes
+      const eadreg::Transform T = simulator.T_world_sensor(f);
+      const Eigen::Vector3d p = T.topRightCorner<3, 1>();
+      const double step = (p - last).head<2>().norm();
+      last = p;
+      max_step = std::max(max_step, step);
+      paused += step < 0.005 ? 1 : 0;
+      walking += step > 0.07 ? 1 : 0;
+      const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
+      const double yaw = std::atan2(R(1, 0), R(0, 0)), pitch = -std::asin(R(2, 0)), roll = std::atan2(R(2, 1), R(2, 2));
+      yaw_lo = std::min(yaw_lo, yaw), yaw_hi = std::max(yaw_hi, yaw);
+      pitch_lo = std::min(pitch_lo, pitch), pitch_hi = std::max(pitch_hi, pitch);
+      roll_lo = std::min(roll_lo, roll), roll_hi = std::max(roll_hi, roll);
+      CHECK(std::abs(p.y()) < 0.35);          // the walking line, through every doorway
+      CHECK((p.z() > 1.0 && p.z() < 1.7));    // chest height above the level floor
+      if (f % 5 == 0) {
+        prims.clear();
+        simulator.scene().static_primitives(p.x() - 1.0, p.x() + 1.0, prims);
+        for (const sim::Primitive& q : prims) collisions += inside(q, p) ? 1 : 0;
+      }
+    }
+    const double deg = 180.0 / 3.14159265358979;
+    CAPTURE(seed, max_step, paused, walking, yaw_hi - yaw_lo, pitch_hi - pitch_lo, roll_hi - roll_lo);
+    CHECK(collisions == 0);
+    CHECK(max_step < cfg.max_walk_speed / 10.0 + 0.01);  // walking speed, 10 Hz
+    CHECK(paused >= 10);                                  // at least a second of standing still
+    CHECK(walking > 600);
+    CHECK((yaw_hi - yaw_lo) * deg > 20.0);
+    CHECK((pitch_hi - pitch_lo) * deg > 4.0);
+    CHECK((roll_hi - roll_lo) * deg > 4.0);
+  }
+}
+
+TEST_CASE("sim: indoor handheld pairs are exact and deterministic", "[sim][indoor]") {
+  const sim::SimConfig cfg = indoor_handheld(33, sim::SensorKind::vlp32c);
+  const sim::ScanPair pair = sim::make_pair(cfg, 0, 10);
+  // Walking for a second: about a metre and some degrees about every axis.
+  const double travel = pair.T_target_source.topRightCorner<3, 1>().norm();
+  const double angle = Eigen::AngleAxisd(Eigen::Matrix3d(pair.T_target_source.topLeftCorner<3, 3>())).angle() * 180.0 / 3.14159;
+  CAPTURE(travel, angle);
+  CHECK(travel > 0.5);
+  CHECK(travel < 1.8);
+  CHECK(angle > 1.0);
+  const eadreg::KdTree3f target_static(select(pair.target, is_static));
+  const eadreg::Points3f source_structure = select(pair.source, is_structure, 15.0);
+  REQUIRE(source_structure.cols() > 1000);
+  const double before = median_point_to_plane(target_static, source_structure);
+  const double after = median_point_to_plane(target_static, eadreg::transform_points(pair.T_target_source, source_structure));
+  eadreg::Transform off = pair.T_target_source;
+  off(1, 3) += 0.1;
+  const double shifted = median_point_to_plane(target_static, eadreg::transform_points(off, source_structure));
+  CAPTURE(before, after, shifted);
+  CHECK(after < 0.03);
+  CHECK(shifted > 2.0 * after);
+  CHECK(before > 3.0 * after);
+
+  // Same seed, other frame order: identical.
+  sim::Simulator a(cfg);
+  (void)a.scan(200);
+  const sim::SimulatedScan again = a.scan(10);
+  REQUIRE(again.size() == pair.target.size());
+  CHECK((again.xyz.array() == pair.target.xyz.array()).all());
+  CHECK(again.label == pair.target.label);
+
+  // A handheld walk outdoors works too (no lead car, no ego occlusion).
+  sim::SimConfig out = cfg;
+  out.style = sim::SceneStyle::suburban;
+  out.sensor = sim::SensorKind::vlp16;
+  sim::Simulator walker(out);
+  CHECK(walker.scan(0).moving_count() < walker.scan(0).size() / 5);
+  CHECK(walker.T_target_source(0, 10).topRightCorner<3, 1>().norm() < 1.8);
+}
+
+TEST_CASE("sim: bad indoor and handheld arguments throw", "[sim][indoor]") {
+  CHECK_THROWS_AS(sim::parse_trajectory("drone"), eadreg::invalid_argument);
+  CHECK(sim::parse_trajectory("handheld") == sim::TrajectoryKind::handheld);
+  CHECK(sim::trajectory_name(sim::TrajectoryKind::vehicle) == "vehicle");
+  sim::SimConfig cfg = indoor_handheld(1, sim::SensorKind::vlp16);
+  cfg.min_walk_speed = 2.0;
+  cfg.max_walk_speed = 1.0;
+  CHECK_THROWS_AS(sim::Simulator(cfg), eadreg::invalid_argument);
+  cfg.min_walk_speed = 0.5;
+  cfg.max_walk_speed = 4.0;
+  CHECK_THROWS_AS(sim::validate_config(cfg), eadreg::invalid_argument);
+  eadreg::sim::Scene scene(1, sim::SceneStyle::indoor);
+  CHECK_THROWS_AS(sim::Trajectory::handheld(scene, 1, -1.0, 1.0), eadreg::invalid_argument);
+}

@@ -16,9 +16,11 @@
 namespace {
 
 constexpr const char* kUsage =
-    "usage: eadreg-sim --seed N --style urban|suburban|rural|parking\n"
+    "usage: eadreg-sim --seed N --style urban|suburban|rural|parking|indoor\n"
     "                  --sensor hdl64e|vlp32c|vlp16|os1_128 --frames N --out DIR\n"
-    "                  [--sequence SS] [--gap N]... [--min-speed V] [--max-speed V]\n"
+    "                  [--trajectory vehicle|handheld] [--sequence SS] [--gap N]...\n"
+    "                  [--min-speed V] [--max-speed V]  (m/s: driving 0-15, default 5-13;\n"
+    "                                                    handheld: walking 0-3, default 0.8-1.6)\n"
     "                  [--motion-distortion] [--no-noise] [--labels] [--quiet]\n"
     "Writes DIR/sequences/SS/velodyne/*.bin, DIR/sequences/SS/calib.txt, DIR/poses/SS.txt\n"
     "and DIR/pairs/SS.txt (every pair (i, i+gap), default gap 10). --labels also writes\n"
@@ -33,6 +35,7 @@ struct Args {
   bool labels = false;
   bool quiet = false;
   bool seed_given = false, style_given = false, sensor_given = false;
+  double min_speed = -1.0, max_speed = -1.0;  // < 0: the trajectory's default
 };
 
 [[noreturn]] void fail(const std::string& message) {
@@ -95,10 +98,14 @@ Args parse(int argc, char** argv) {
         }
       } else if (flag == "--gap") {
         a.gaps.push_back(static_cast<int>(parse_integer(flag, value(), 1, 1000)));
+      } else if (flag == "--trajectory") {
+        a.config.trajectory = eadreg::sim::parse_trajectory(value());
       } else if (flag == "--min-speed") {
-        a.config.min_speed = parse_number(flag, value());
+        a.min_speed = parse_number(flag, value());
+        if (!(a.min_speed >= 0.0)) fail("--min-speed must be >= 0");
       } else if (flag == "--max-speed") {
-        a.config.max_speed = parse_number(flag, value());
+        a.max_speed = parse_number(flag, value());
+        if (!(a.max_speed >= 0.0)) fail("--max-speed must be >= 0");
       } else if (flag == "--motion-distortion") {
         a.config.motion_distortion = true;
       } else if (flag == "--no-noise") {
@@ -120,6 +127,12 @@ Args parse(int argc, char** argv) {
   if (a.frames < 0) fail("--frames is required");
   if (a.out.empty()) fail("--out is required");
   if (a.gaps.empty()) a.gaps.push_back(10);
+  // --min-speed / --max-speed set the speeds of the chosen trajectory.
+  const bool walk = a.config.trajectory == eadreg::sim::TrajectoryKind::handheld;
+  double& lo = walk ? a.config.min_walk_speed : a.config.min_speed;
+  double& hi = walk ? a.config.max_walk_speed : a.config.max_speed;
+  if (a.min_speed >= 0.0) lo = a.min_speed;
+  if (a.max_speed >= 0.0) hi = a.max_speed;
   try {
     eadreg::sim::validate_config(a.config);
   } catch (const eadreg::error& e) {

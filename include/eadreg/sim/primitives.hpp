@@ -26,6 +26,11 @@ enum class PointLabel : std::uint8_t {
   parked_vehicle = 10,
   moving_vehicle = 11,
   pedestrian = 12,  // always moving
+  floor = 13,       // indoor style: the floor (ground)
+  ceiling = 14,
+  furniture = 15,   // tables, chairs, shelves, cabinets, counters
+  stairs = 16,
+  door = 17,        // open door leaves
 };
 
 /// True for labels of objects that move between frames (outliers for registration).
@@ -33,9 +38,10 @@ inline bool is_moving(PointLabel label) {
   return label == PointLabel::moving_vehicle || label == PointLabel::pedestrian;
 }
 
-/// True for ground labels (road, sidewalk, terrain).
+/// True for ground labels (road, sidewalk, terrain, an indoor floor).
 inline bool is_ground(PointLabel label) {
-  return label == PointLabel::road || label == PointLabel::sidewalk || label == PointLabel::terrain;
+  return label == PointLabel::road || label == PointLabel::sidewalk || label == PointLabel::terrain ||
+         label == PointLabel::floor;
 }
 
 namespace detail {

@@ -28,15 +28,16 @@ namespace eadreg {
 namespace sim {
 
 /// Scene styles.
-enum class SceneStyle { urban_canyon, suburban, rural_road, parking_lot };
+enum class SceneStyle { urban_canyon, suburban, rural_road, parking_lot, indoor };
 
-/// Names used on the command line: urban, suburban, rural, parking.
+/// Names used on the command line: urban, suburban, rural, parking, indoor.
 inline std::string style_name(SceneStyle style) {
   switch (style) {
     case SceneStyle::urban_canyon: return "urban";
     case SceneStyle::suburban: return "suburban";
     case SceneStyle::rural_road: return "rural";
     case SceneStyle::parking_lot: return "parking";
+    case SceneStyle::indoor: return "indoor";
   }
   return "unknown";
 }
@@ -47,7 +48,8 @@ inline SceneStyle parse_style(const std::string& name) {
   if (name == "suburban") return SceneStyle::suburban;
   if (name == "rural") return SceneStyle::rural_road;
   if (name == "parking") return SceneStyle::parking_lot;
-  throw invalid_argument("sim: unknown style '" + name + "', expected one of urban, suburban, rural, parking");
+  if (name == "indoor") return SceneStyle::indoor;
+  throw invalid_argument("sim: unknown style '" + name + "', expected one of urban, suburban, rural, parking, indoor");
 }
 
 /// Cross-section of the road, drawn once per scene from its seed.
@@ -188,13 +190,18 @@ class Scene {
   }
   /// Small-scale roughness added to the ground where a ray hits it.
   double roughness(double x, double y, bool on_road) const {
-    const double amp = on_road ? 0.006 : roughness_amp_;
+    const double amp = style_ == SceneStyle::indoor ? 0.002 : on_road ? 0.006 : roughness_amp_;
     return amp * detail::value_noise(x, y, 0.45, seed_ ^ 0x5EEDull) +
            0.5 * amp * detail::value_noise(x, y, 0.13, seed_ ^ 0xF00Dull);
   }
   /// Ground label and reflectivity at a point (lane markings included).
   void ground_material(double x, double lat, bool is_raised, PointLabel& label, float& reflectivity) const {
     const double a = std::abs(lat);
+    if (style_ == SceneStyle::indoor) {
+      label = PointLabel::floor;
+      reflectivity = floor_refl_;
+      return;
+    }
     if (is_raised) {
       const bool paved = !layout_.lot && a < layout_.raised_from + layout_.sidewalk_width;
       label = paved ? PointLabel::sidewalk : PointLabel::terrain;
@@ -461,9 +468,25 @@ class Scene {
         roughness_amp_ = L.field ? 0.03 : 0.01;
         break;
       }
+      case SceneStyle::indoor: {
+        // A building along x: the floor is level (z = 0) and the walking line is y = 0.
+        L.lanes = 2;
+        L.lane_width = 1.0;
+        L.half_width = 1.0;
+        relief_scale = 0.0;
+        storey_height_ = rng.uniform(2.6, 3.4);
+        floor_refl_ = static_cast<float>(rng.uniform(0.2, 0.5));
+        wall_refl_ = static_cast<float>(rng.uniform(0.4, 0.8));
+        break;
+      }
     }
     // Two-lane streets: drivers keep towards the middle, away from parked cars.
     L.ego_lateral = L.lanes >= 4 ? -0.5 * L.lane_width : (style_ == SceneStyle::suburban ? -0.3 : -0.4) * L.lane_width;
+    if (style_ == SceneStyle::indoor) {
+      L.ego_lateral = 0.0;
+      for (int k = 0; k < 2; ++k) curve_amp_[k] = along_amp_[k] = 0.0;
+      grade_ = 0.0;
+    }
     for (int m = 0; m < 2; ++m) {
       const double wavelength = rng.uniform(15.0, 50.0);
       const double dir = rng.uniform(0.0, 2.0 * detail::kPi);
@@ -512,6 +535,8 @@ class Scene {
           add(0.5 * L.lane_width, -1, rng.uniform(2.5, 5.0), rng.uniform(50.0, 120.0), 0.6, false);
           add(rng.chance(0.5) ? 10.25 : -10.25, 1, rng.uniform(1.0, 1.5), rng.uniform(25.0, 60.0), 0.6, true);
         }
+        break;
+      case SceneStyle::indoor:  // no traffic: the walls are the only scenery
         break;
     }
   }
@@ -707,6 +732,7 @@ class Scene {
       case SceneStyle::suburban: build_suburban(b); break;
       case SceneStyle::rural_road: build_rural(b); break;
       case SceneStyle::parking_lot: build_parking(b); break;
+      case SceneStyle::indoor: build_indoor(b); break;
     }
     return t;
   }
@@ -943,6 +969,240 @@ class Scene {
     }
   }
 
+  // --- indoor ------------------------------------------------------------------
+  static constexpr double kIndoorOuter = 14.0;  // cross walls and ceilings span |y| <= this
+  static constexpr double kIndoorTop = 8.0;     // walls rise to this height (above every ceiling)
+  static constexpr double kWallHalf = 0.075;    // half the thickness of a wall
+
+  struct IndoorSpace {
+    double x0, x1, hw, height;
+    int kind;  // 0 corridor, 1 room, 2 hall, 3 stair hall
+  };
+
+  Primitive& indoor_box(Builder& b, double x, double y, double hx, double hy, double z0, double z1, PointLabel label,
+                        float refl, double yaw = 0.0) {
+    return b.box(x, y, hx, hy, z0, z1, label, refl, yaw);
+  }
+  /// A wall along x at y = side * y_abs over [x_lo, x_hi], with doorways
+  /// (x intervals, sorted) that leave a lintel above door height.
+  void indoor_wall_x(Builder& b, int side, double y_abs, double x_lo, double x_hi, double z1,
+                     const std::vector<std::pair<double, double>>& doors, double door_height) {
+    double x = x_lo;
+    const double y = side * y_abs;
+    for (const auto& d : doors) {
+      if (d.first > x) indoor_box(b, 0.5 * (x + d.first), y, 0.5 * (d.first - x), kWallHalf, -0.1, z1, PointLabel::wall, wall_refl_);
+      indoor_box(b, 0.5 * (d.first + d.second), y, 0.5 * (d.second - d.first), kWallHalf, door_height, z1, PointLabel::wall,
+                 wall_refl_);
+      x = d.second;
+    }
+    if (x_hi > x) indoor_box(b, 0.5 * (x + x_hi), y, 0.5 * (x_hi - x), kWallHalf, -0.1, z1, PointLabel::wall, wall_refl_);
+  }
+  /// A table (top and four legs) centred at (x, y).
+  void indoor_table(Builder& b, double x, double y, double hx, double hy, double yaw) {
+    const double top = b.rng.uniform(0.70, 0.78);
+    const float refl = static_cast<float>(b.rng.uniform(0.2, 0.7));
+    indoor_box(b, x, y, hx, hy, top - 0.04, top, PointLabel::furniture, refl, yaw);
+    const double c = std::cos(yaw), s = std::sin(yaw);
+    for (int i = -1; i <= 1; i += 2) {
+      for (int j = -1; j <= 1; j += 2) {
+        const double lx = i * (hx - 0.05), ly = j * (hy - 0.05);
+        indoor_box(b, x + c * lx - s * ly, y + s * lx + c * ly, 0.025, 0.025, 0.0, top - 0.04, PointLabel::furniture, refl, yaw);
+      }
+    }
+  }
+  /// A chair (seat and back) at (x, y) facing yaw.
+  void indoor_chair(Builder& b, double x, double y, double yaw) {
+    const float refl = static_cast<float>(b.rng.uniform(0.1, 0.5));
+    indoor_box(b, x, y, 0.22, 0.22, 0.0, 0.46, PointLabel::furniture, refl, yaw);
+    indoor_box(b, x - 0.2 * std::cos(yaw), y - 0.2 * std::sin(yaw), 0.03, 0.22, 0.46, b.rng.uniform(0.85, 1.0),
+               PointLabel::furniture, refl, yaw);
+  }
+  /// Furniture against the side walls and in the two halves of a space
+  /// beside the walking line, keeping |y| < clear free.
+  void indoor_furnish(Builder& b, const IndoorSpace& sp, double clear) {
+    const double len = sp.x1 - sp.x0;
+    for (int side = -1; side <= 1; side += 2) {
+      // Shelves and cabinets against the wall.
+      for (double x = sp.x0 + b.rng.uniform(0.4, 1.5); x + 0.5 < sp.x1 - 0.3; x += b.rng.uniform(1.0, 3.5)) {
+        if (!b.rng.chance(0.55)) continue;
+        const double depth = b.rng.uniform(0.3, 0.6), width = b.rng.uniform(0.4, 1.2);
+        if (sp.hw - depth < clear + 0.1) continue;
+        const double h = b.rng.chance(0.5) ? b.rng.uniform(1.6, 2.2) : b.rng.uniform(0.7, 1.1);
+        const double xc = std::min(x + width, sp.x1 - 0.2 - width);
+        indoor_box(b, xc, side * (sp.hw - 0.5 * depth - 0.01), width, 0.5 * depth, 0.0, h, PointLabel::furniture,
+                   static_cast<float>(b.rng.uniform(0.15, 0.7)));
+        x = xc + width;
+      }
+      // Tables with chairs in the free band between the lane and the wall.
+      const double band_lo = clear + 0.5, band_hi = sp.hw - 0.9;
+      if (band_hi - band_lo < 0.8) continue;
+      const int tables = static_cast<int>(len * (band_hi - band_lo) / 9.0) + (b.rng.chance(0.5) ? 1 : 0);
+      for (int i = 0; i < tables; ++i) {
+        const double hx = b.rng.uniform(0.35, 0.9), hy = std::min(b.rng.uniform(0.35, 0.6), 0.5 * (band_hi - band_lo));
+        const double x = b.rng.uniform(sp.x0 + 0.6 + hx, std::max(sp.x0 + 0.7 + hx, sp.x1 - 0.6 - hx));
+        const double y = side * b.rng.uniform(band_lo + hy, std::max(band_lo + hy + 0.01, band_hi - hy));
+        const double yaw = b.rng.uniform(-0.3, 0.3);
+        indoor_table(b, x, y, hx, hy, yaw);
+        if (b.rng.chance(0.7)) indoor_chair(b, x + b.rng.uniform(-hx, hx), y + side * (hy + 0.35), -side * 0.5 * detail::kPi);
+      }
+    }
+  }
+
+  void build_indoor(Builder& b) {
+    std::vector<IndoorSpace> spaces;
+    for (double x = b.x0; x < b.x1 - 1e-6;) {
+      IndoorSpace sp{};
+      sp.x0 = x;
+      const double r = b.rng.uniform();
+      double len;
+      sp.height = storey_height_;
+      if (r < 0.4) {
+        sp.kind = 0;
+        sp.hw = b.rng.uniform(0.9, 1.6);
+        len = b.rng.uniform(6.0, 20.0);
+      } else if (r < 0.7) {
+        sp.kind = 1;
+        sp.hw = b.rng.uniform(2.5, 5.0);
+        len = b.rng.uniform(5.0, 11.0);
+      } else if (r < 0.88) {
+        sp.kind = 2;
+        sp.hw = b.rng.uniform(6.0, 11.0);
+        len = b.rng.uniform(12.0, 22.0);
+        sp.height = b.rng.uniform(4.5, 7.0);
+      } else {
+        sp.kind = 3;
+        sp.hw = b.rng.uniform(3.0, 4.5);
+        len = b.rng.uniform(8.0, 12.0);
+        sp.height = 2.0 * storey_height_ + 0.3;
+      }
+      if (x + len > b.x1 - 4.0) len = b.x1 - x;  // the last space fills the tile
+      sp.x1 = x + len;
+      spaces.push_back(sp);
+      x = sp.x1;
+    }
+    for (const IndoorSpace& sp : spaces) build_indoor_space(b, sp);
+  }
+
+  void build_indoor_space(Builder& b, const IndoorSpace& sp) {
+    const double len = sp.x1 - sp.x0;
+    // Cross wall at x0 with a doorway on the walking line (the walker stays
+    // within |y| < 0.35, so the doorway is at least 1.2 m wide).
+    const double door_w = sp.kind == 2 && b.rng.chance(0.3) ? b.rng.uniform(2.5, 4.0) : b.rng.uniform(1.2, 2.0);
+    const double door_c = b.rng.uniform(-0.1, 0.1);
+    const double door_h = b.rng.uniform(2.05, 2.3);
+    const double lo = door_c - 0.5 * door_w, hi = door_c + 0.5 * door_w;
+    indoor_box(b, sp.x0, 0.5 * (hi + kIndoorOuter), kWallHalf, 0.5 * (kIndoorOuter - hi), -0.1, kIndoorTop, PointLabel::wall, wall_refl_);
+    indoor_box(b, sp.x0, 0.5 * (lo - kIndoorOuter), kWallHalf, 0.5 * (kIndoorOuter + lo), -0.1, kIndoorTop, PointLabel::wall, wall_refl_);
+    indoor_box(b, sp.x0, door_c, kWallHalf, 0.5 * door_w, door_h, kIndoorTop, PointLabel::wall, wall_refl_);
+    if (door_w < 2.1 && b.rng.chance(0.5)) {
+      // An open leaf hinged at one jamb, swung 95-165 degrees into the space
+      // (away from the walking line).
+      const int side = b.rng.chance(0.5) ? 1 : -1;
+      const double w = std::min(door_w, 1.0);
+      const double a = b.rng.uniform(95.0, 165.0) * detail::kPi / 180.0;
+      const double hy = side > 0 ? hi : lo;
+      const double dx = std::sin(a), dy = side * -std::cos(a);
+      indoor_box(b, sp.x0 + kWallHalf + 0.5 * w * dx, hy + 0.5 * w * dy, 0.5 * w, 0.02, 0.01, door_h - 0.02, PointLabel::door,
+                 static_cast<float>(b.rng.uniform(0.2, 0.7)), std::atan2(dy, dx));
+    }
+    // Ceiling over the whole width (side rooms included).
+    indoor_box(b, 0.5 * (sp.x0 + sp.x1), 0.0, 0.5 * len, kIndoorOuter, sp.height, sp.height + 0.3, PointLabel::ceiling,
+               static_cast<float>(b.rng.uniform(0.5, 0.8)));
+    for (int side = -1; side <= 1; side += 2) {
+      std::vector<std::pair<double, double>> doors;
+      if ((sp.kind == 0 || sp.kind == 1) && len > 4.0 && b.rng.chance(sp.kind == 0 ? 0.8 : 0.4)) {
+        // Side rooms behind the wall, each with a door, divided by partitions.
+        const double depth = b.rng.uniform(3.0, 6.0);
+        const double outer = sp.hw + depth;
+        double x = sp.x0;
+        while (x < sp.x1 - 1e-6) {
+          double rl = b.rng.uniform(3.0, 6.0);
+          if (x + rl > sp.x1 - 2.5) rl = sp.x1 - x;
+          const double dw = b.rng.uniform(0.85, 1.0);
+          const double d0 = b.rng.uniform(x + 0.3, std::max(x + 0.31, x + rl - dw - 0.3));
+          if (rl > dw + 0.6) doors.push_back({d0, d0 + dw});
+          const IndoorSpace room{x, x + rl, 0.5 * depth, sp.height, 1};
+          // Furniture of the side room, in its own frame shifted to its centre line.
+          const double yc = side * (sp.hw + 0.5 * depth);
+          for (int k = 0; k < 2; ++k) {
+            if (!b.rng.chance(0.7)) continue;
+            const double fd = b.rng.uniform(0.3, 0.7), fw = b.rng.uniform(0.4, 0.9);
+            const double fx = b.rng.uniform(room.x0 + 0.2 + fw, std::max(room.x0 + 0.21 + fw, room.x1 - 0.2 - fw));
+            indoor_box(b, fx, yc + side * (0.5 * depth - 0.5 * fd - 0.01), fw, 0.5 * fd, 0.0,
+                       b.rng.chance(0.5) ? 0.75 : b.rng.uniform(1.4, 2.1), PointLabel::furniture,
+                       static_cast<float>(b.rng.uniform(0.15, 0.7)));
+          }
+          if (x + rl < sp.x1 - 1e-6) {
+            indoor_box(b, x + rl, side * (sp.hw + 0.5 * depth), kWallHalf, 0.5 * depth, -0.1, kIndoorTop, PointLabel::wall, wall_refl_);
+          }
+          x += rl;
+        }
+        indoor_box(b, 0.5 * (sp.x0 + sp.x1), side * (outer + kWallHalf), 0.5 * len, kWallHalf, -0.1, kIndoorTop, PointLabel::wall,
+                   wall_refl_);
+      }
+      indoor_wall_x(b, side, sp.hw + kWallHalf, sp.x0, sp.x1, kIndoorTop, doors, b.rng.uniform(2.0, 2.2));
+    }
+    if (sp.kind == 0) {
+      // Corridor: the odd cabinet, bin or radiator against a wall.
+      for (double x = sp.x0 + b.rng.uniform(1.0, 4.0); x < sp.x1 - 1.0; x += b.rng.uniform(2.5, 7.0)) {
+        const int side = b.rng.chance(0.5) ? 1 : -1;
+        const double depth = b.rng.uniform(0.15, 0.45);
+        if (sp.hw - depth < 0.75) continue;
+        indoor_box(b, x, side * (sp.hw - 0.5 * depth - 0.01), b.rng.uniform(0.2, 0.6), 0.5 * depth, 0.0,
+                   b.rng.uniform(0.4, 1.2), PointLabel::furniture, static_cast<float>(b.rng.uniform(0.2, 0.7)));
+      }
+      return;
+    }
+    double clear = 0.9;
+    if (sp.kind == 2) {
+      // Hall: a grid of columns off the walking line.
+      const double gx = b.rng.uniform(4.0, 7.0), gy = b.rng.uniform(4.0, 7.0);
+      const bool round = b.rng.chance(0.5);
+      const double r = b.rng.uniform(0.2, 0.35);
+      const double ox = b.rng.uniform(0.0, gx);
+      for (double x = sp.x0 + 1.0 + ox; x < sp.x1 - 1.0; x += gx) {
+        for (double y = 0.5 * gy; y < sp.hw - 1.0; y += gy) {
+          for (int side = -1; side <= 1; side += 2) {
+            if (round) {
+              b.cylinder(x, side * y, r, -0.1, sp.height + 0.1, PointLabel::pole, wall_refl_);
+            } else {
+              indoor_box(b, x, side * y, r, r, -0.1, sp.height + 0.1, PointLabel::pole, wall_refl_);
+            }
+          }
+        }
+      }
+      clear = std::max(1.2, 0.5 * gy - r - 0.6);
+      if (b.rng.chance(0.5)) {
+        // A counter across part of the hall, beside the walking line.
+        const int side = b.rng.chance(0.5) ? 1 : -1;
+        const double cl = b.rng.uniform(2.0, 5.0);
+        indoor_box(b, b.rng.uniform(sp.x0 + 1.0 + 0.5 * cl, std::max(sp.x0 + 1.01 + 0.5 * cl, sp.x1 - 1.0 - 0.5 * cl)),
+                   side * (1.6 + 0.3), 0.5 * cl, 0.3, 0.0, 1.1, PointLabel::furniture, static_cast<float>(b.rng.uniform(0.3, 0.7)));
+      }
+    }
+    if (sp.kind == 3) {
+      // Stair hall: a straight flight along one side wall up to a landing at
+      // the next storey, rising 0.15-0.18 m per 0.26-0.30 m tread.
+      const int side = b.rng.chance(0.5) ? 1 : -1;
+      const double rise_total = storey_height_ + 0.15;
+      const int steps = static_cast<int>(std::ceil(rise_total / 0.17));
+      const double rise = rise_total / steps, tread = b.rng.uniform(0.26, 0.30);
+      const double width = b.rng.uniform(1.1, 1.4);
+      const double y = side * (sp.hw - 0.5 * width);
+      const double start = sp.x0 + 0.8;
+      if (start + steps * tread + 1.2 < sp.x1) {
+        for (int i = 0; i < steps; ++i) {
+          indoor_box(b, start + (i + 0.5) * tread, y, 0.5 * tread, 0.5 * width, -0.1, (i + 1) * rise, PointLabel::stairs, 0.45f);
+        }
+        const double land0 = start + steps * tread;
+        indoor_box(b, 0.5 * (land0 + sp.x1), y, 0.5 * (sp.x1 - land0), 0.5 * width, rise_total - 0.25, rise_total,
+                   PointLabel::stairs, 0.45f);
+      }
+      return;  // the flight and its landing furnish the stair hall
+    }
+    if (sp.hw > 2.0) indoor_furnish(b, sp, clear);
+  }
+
   std::uint64_t seed_;
   SceneStyle style_;
   RoadLayout layout_;
@@ -954,6 +1214,8 @@ class Scene {
   double ditch_depth_ = 0.0, ditch_center_ = 0.0, ditch_half_width_ = 1.0;
   double roughness_amp_ = 0.02;
   float asphalt_ = 0.12f;
+  double storey_height_ = 3.0;  // indoor
+  float floor_refl_ = 0.3f, wall_refl_ = 0.6f;
   std::vector<Stream> streams_;
   std::unordered_map<long, Tile> cache_;
 };

@@ -36,8 +36,15 @@ struct SimConfig {
   /// so it looks almost static in the sensor frame).
   double lead_vehicle_probability = 0.4;
   bool motion_distortion = false;
+  /// Applies to the vehicle trajectory only (nothing hides beams of a handheld sensor).
   bool ego_occlusion = true;
   bool noise = true;
+  /// Who carries the sensor. The handheld trajectory walks at a speed drawn
+  /// from [min_walk_speed, max_walk_speed] (m/s, within [0, 3]) and ignores
+  /// min_speed / max_speed and the lead car.
+  TrajectoryKind trajectory = TrajectoryKind::vehicle;
+  double min_walk_speed = 0.8;
+  double max_walk_speed = 1.6;
 };
 
 /// Throws invalid_argument for an unusable configuration.
@@ -48,6 +55,10 @@ inline void validate_config(const SimConfig& c) {
   }
   if (!(c.lead_vehicle_probability >= 0.0 && c.lead_vehicle_probability <= 1.0)) {
     throw invalid_argument("sim::SimConfig: lead_vehicle_probability must be in [0, 1]");
+  }
+  if (!(c.min_walk_speed >= 0.0 && c.max_walk_speed >= c.min_walk_speed && c.max_walk_speed <= 3.0)) {
+    throw invalid_argument("sim::SimConfig: need 0 <= min_walk_speed <= max_walk_speed <= 3 m/s, found [" +
+                           std::to_string(c.min_walk_speed) + ", " + std::to_string(c.max_walk_speed) + "]");
   }
 }
 
@@ -61,11 +72,16 @@ class Simulator {
       : config_((validate_config(config), config)),
         scene_(config.seed, config.style),
         sensor_(sensor_model(config.sensor)),
-        trajectory_(scene_, detail::hash_combine(config.seed, 0x7ull), config.min_speed, config.max_speed,
-                    sensor_.mount_height),
+        trajectory_(config.trajectory == TrajectoryKind::handheld
+                        ? Trajectory::handheld(scene_, detail::hash_combine(config.seed, 0x7ull), config.min_walk_speed,
+                                               config.max_walk_speed)
+                        : Trajectory(scene_, detail::hash_combine(config.seed, 0x7ull), config.min_speed,
+                                     config.max_speed, sensor_.mount_height)),
         scanner_(sensor_) {
     detail::Rng rng(detail::hash_combine(config.seed, 0x1EADull));
     lead_ = rng.chance(config.lead_vehicle_probability);
+    // Indoors there is no car; a walker is not followed by one.
+    if (config.style == SceneStyle::indoor || config.trajectory == TrajectoryKind::handheld) lead_ = false;
     lead_gap_ = rng.uniform(14.0, 30.0);
     lead_swing_ = rng.uniform(0.0, 5.0);
     lead_w_ = 2.0 * detail::kPi / rng.uniform(20.0, 60.0);
@@ -120,7 +136,7 @@ class Simulator {
     const double t = frame_time(frame);
     ScanOptions opt;
     opt.motion_distortion = config_.motion_distortion;
-    opt.ego_occlusion = config_.ego_occlusion;
+    opt.ego_occlusion = config_.ego_occlusion && config_.trajectory == TrajectoryKind::vehicle;
     opt.noise = config_.noise;
     opt.noise_seed = detail::hash_combine(detail::hash_combine(config_.seed, 0x4015Eull), static_cast<std::uint64_t>(frame));
     const std::vector<Primitive> moving = moving_primitives(t);
