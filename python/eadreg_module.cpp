@@ -349,7 +349,8 @@ PYBIND11_MODULE(eadreg, m) {
       .value("ok", eadreg::Status::ok)
       .value("too_few_points", eadreg::Status::too_few_points)
       .value("degenerate", eadreg::Status::degenerate)
-      .value("low_confidence", eadreg::Status::low_confidence);
+      .value("low_confidence", eadreg::Status::low_confidence)
+      .value("ambiguous", eadreg::Status::ambiguous);
 
   py::class_<eadreg::Model, std::shared_ptr<eadreg::Model>>(m, "Model",
                                                             "A loaded EADReg model; immutable, shared by any number of threads.")

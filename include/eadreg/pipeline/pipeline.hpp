@@ -36,6 +36,7 @@
 #include "eadreg/search/kdtree.hpp"
 #include "eadreg/solver/point_to_plane_icp.hpp"
 #include "eadreg/solver/superpoint_verifier.hpp"
+#include "eadreg/solver/symmetry_check.hpp"
 #include "eadreg/solver/support.hpp"
 #include "eadreg/solver/weighted_kabsch.hpp"
 
@@ -116,6 +117,10 @@ struct PipelineOptions {
   /// (>= 11.6 m); scenes of <= 3.6 m gave wrong answers that passed every
   /// final check (docs/robustness.md). 0 disables.
   double min_scene_std_m = 6.0;
+  /// Last of the dense refinement's checks: the answer must be better
+  /// supported than its 90/180-degree turns (solver/symmetry_check.hpp), else
+  /// Status::ambiguous (docs/result.md).
+  SymmetryCheckOptions symmetry_check{};
 };
 
 /// Superpoints of one level with their descriptors and uncertainties.
@@ -532,6 +537,16 @@ class Pipeline {
         r.status = Status::low_confidence;
         r.message = "only " + std::to_string(r.weak_direction_support * 100.0) +
                     "% support along the least constrained horizontal direction (a straight street?)";
+        return;
+      }
+      t = clock::now();
+      const SymmetryCheckResult symmetry = SymmetryCheck{options.symmetry_check}.check(
+          src.dense, r.T_target_source, *tgt.dense_tree, tgt.refinement_normals);
+      dense_ms += detail::elapsed_ms(t);
+      r.symmetry_margin = symmetry.margin;
+      if (!symmetry.ok) {
+        r.status = Status::ambiguous;
+        r.message = symmetry.message;
         return;
       }
     }

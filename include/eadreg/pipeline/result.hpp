@@ -15,6 +15,7 @@ enum class Status {
   too_few_points,    ///< a cloud had too few valid points for the configured stages
   degenerate,        ///< the geometry does not constrain all six degrees of freedom
   low_confidence,    ///< the stages ran but too little support was found for the answer
+  ambiguous,         ///< a 90/180-degree turn of the answer is about as well supported (a symmetric scene)
 };
 
 inline const char* to_string(Status status) {
@@ -23,6 +24,7 @@ inline const char* to_string(Status status) {
     case Status::too_few_points: return "too_few_points";
     case Status::degenerate: return "degenerate";
     case Status::low_confidence: return "low_confidence";
+    case Status::ambiguous: return "ambiguous";
   }
   return "unknown";
 }
@@ -49,6 +51,7 @@ struct RegistrationResult {
   double inlier_ratio = 0.0;       ///< fraction of final correspondences within the inlier distance
   double weak_direction_support = 0.0;  ///< weak_direction_support() of the final answer (solver/support.hpp)
   double structure_ratio = 0.0;    ///< the same, counting only targets off the ground (walls, poles, cars)
+  double symmetry_margin = 0.0;    ///< SymmetryCheckResult::margin of the final answer (1: no alternative counted)
 
   int source_points = 0;           ///< after preprocessing
   int target_points = 0;
