@@ -349,7 +349,8 @@ PYBIND11_MODULE(eadreg, m) {
       .value("ok", eadreg::Status::ok)
       .value("too_few_points", eadreg::Status::too_few_points)
       .value("degenerate", eadreg::Status::degenerate)
-      .value("low_confidence", eadreg::Status::low_confidence);
+      .value("low_confidence", eadreg::Status::low_confidence)
+      .value("ambiguous", eadreg::Status::ambiguous);
 
   py::class_<eadreg::Model, std::shared_ptr<eadreg::Model>>(m, "Model",
                                                             "A loaded EADReg model; immutable, shared by any number of threads.")
@@ -396,6 +397,7 @@ PYBIND11_MODULE(eadreg, m) {
       .def_readonly("inlier_ratio", &eadreg::RegistrationResult::inlier_ratio)
       .def_readonly("weak_direction_support", &eadreg::RegistrationResult::weak_direction_support)
       .def_readonly("structure_ratio", &eadreg::RegistrationResult::structure_ratio)
+      .def_readonly("symmetry_margin", &eadreg::RegistrationResult::symmetry_margin)
       .def_readonly("source_points", &eadreg::RegistrationResult::source_points)
       .def_readonly("target_points", &eadreg::RegistrationResult::target_points)
       .def_readonly("source_kept", &eadreg::RegistrationResult::source_kept)

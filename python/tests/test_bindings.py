@@ -219,7 +219,7 @@ def test_api(args):
     tiny = np.random.default_rng(1).uniform(-10, 10, (50, 3))
     small = eadreg.align(tiny, tiny, model=model)
     assert small.status == eadreg.Status.too_few_points and not small.ok and "at least" in small.message
-    assert [s for s in eadreg.Status.__members__] == ["ok", "too_few_points", "degenerate", "low_confidence"]
+    assert [s for s in eadreg.Status.__members__] == ["ok", "too_few_points", "degenerate", "low_confidence", "ambiguous"]
 
     # Metrics against hand-computed values.
     assert eadreg.rte_rre(np.eye(4), np.eye(4)) == (0.0, 0.0)
