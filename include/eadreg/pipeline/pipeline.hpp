@@ -26,6 +26,7 @@
 #include "eadreg/features/ground.hpp"
 #include "eadreg/features/normals.hpp"
 #include "eadreg/gmm/bgmm_filter.hpp"
+#include "eadreg/pipeline/frame.hpp"
 #include "eadreg/pipeline/model.hpp"
 #include "eadreg/pipeline/preprocess.hpp"
 #include "eadreg/pipeline/result.hpp"
@@ -107,25 +108,7 @@ struct PipelineOptions {
   double recentre_beyond_m = 1000.0;
 };
 
-/// Superpoints of one level with their descriptors and uncertainties.
-struct LevelFeatures {
-  Points3f points;
-  Descriptors descriptors;
-  Eigen::VectorXf uncertainties;
-  SuperpointsRef ref() const { return {points, descriptors, uncertainties}; }
-};
-
-/// Everything computed from one cloud alone.
-struct CloudFeatures {
-  Points3f dense;                       ///< preprocessed cloud
-  Eigen::Index voxels = 0;
-  std::vector<LevelFeatures> levels;    ///< coarse first
-  std::unique_ptr<KdTree3f> dense_tree;
-  Points3f refinement_normals;          ///< the target's, for the dense refinement; set by the pipeline
-  Eigen::Vector2d weak_direction{1.0, 0.0};  ///< least_constrained_direction() of refinement_normals
-  CloudDegeneracy degeneracy;           ///< when degenerate, no levels are computed
-  double preprocess_ms = 0, detector_ms = 0, descriptor_ms = 0;
-};
+// LevelFeatures, CloudFeatures and Frame: pipeline/frame.hpp.
 
 namespace detail {
 template <class T, class = void>
@@ -145,11 +128,11 @@ struct has_compute_levels<T, std::void_t<decltype(std::declval<const T&>().compu
     : std::true_type {};
 }  // namespace detail
 
-/// Preprocessing, superpoints and descriptors of one cloud: the part of the
-/// pipeline that needs no model. `eadreg dump` exports exactly this.
-template <class Sampler, class Detector, class Descriptor>
-CloudFeatures describe_cloud(const Points3f& raw, std::uint64_t seed, const Sampler& sampler, const Detector& detector,
-                             const Descriptor& descriptor, const PipelineOptions& options) {
+/// Preprocessing of one cloud: the voxel grid and subset, the kd-tree and
+/// the degeneracy tests (no superpoints yet).
+template <class Sampler>
+CloudFeatures preprocess_cloud(const Points3f& raw, std::uint64_t seed, const Sampler& sampler,
+                               const PipelineOptions& options) {
   using clock = std::chrono::steady_clock;
   CloudFeatures f;
   auto t0 = clock::now();
@@ -162,9 +145,18 @@ CloudFeatures describe_cloud(const Points3f& raw, std::uint64_t seed, const Samp
     return f;
   }
   f.degeneracy = check_degeneracy(*f.dense_tree, options.degeneracy);
-  auto t1 = clock::now();
   f.preprocess_ms = detail::elapsed_ms(t0);
-  if (f.degeneracy.degenerate) return f;
+  return f;
+}
+
+/// Superpoints and descriptors of a preprocessed cloud; nothing when it has
+/// too few points or is degenerate.
+template <class Detector, class Descriptor>
+void describe_levels(CloudFeatures& f, const Detector& detector, const Descriptor& descriptor,
+                     const PipelineOptions& options) {
+  using clock = std::chrono::steady_clock;
+  if (f.voxels < static_cast<Eigen::Index>(options.min_points) || f.degeneracy.degenerate) return;
+  auto t1 = clock::now();
   std::vector<SuperpointLevel> levels = detector(f.dense);
   f.detector_ms = detail::elapsed_ms(t1);
   auto t2 = clock::now();
@@ -190,6 +182,15 @@ CloudFeatures describe_cloud(const Points3f& raw, std::uint64_t seed, const Samp
     f.levels[l].uncertainties = std::move(sets[l].uncertainty);
   }
   f.descriptor_ms = detail::elapsed_ms(t2);
+}
+
+/// Preprocessing, superpoints and descriptors of one cloud: the part of the
+/// pipeline that needs no model. `eadreg dump` exports exactly this.
+template <class Sampler, class Detector, class Descriptor>
+CloudFeatures describe_cloud(const Points3f& raw, std::uint64_t seed, const Sampler& sampler, const Detector& detector,
+                             const Descriptor& descriptor, const PipelineOptions& options) {
+  CloudFeatures f = preprocess_cloud(raw, seed, sampler, options);
+  describe_levels(f, detector, descriptor, options);
   return f;
 }
 
@@ -229,10 +230,48 @@ class Pipeline {
     return describe_cloud(raw, seed, sampler, detector, descriptor, options);
   }
 
+  /// Describes one scan for register_frames (pipeline/frame.hpp says what is
+  /// computed now and what lazily). Accepts any cloud type with cloud_traits;
+  /// throws invalid_argument on an empty cloud or NaN/Inf coordinates.
+  template <class Cloud>
+  Frame describe_frame(const Cloud& cloud) const {
+    const Points3d input = to_points3d(cloud);
+    require_finite_cloud(input.cast<float>(), 1, "describe_frame");
+    validate_options();
+    Eigen::Vector3d origin = input.rowwise().mean();
+    if (origin.norm() <= options.recentre_beyond_m) origin.setZero();
+    return describe_local(static_cast<Points3f>((input.colwise() - origin).cast<float>()), origin);
+  }
+
+  /// Computes a frame's lazy parts now (superpoints, descriptors, and the
+  /// refinement normals when the dense refinement is on), e.g. on another
+  /// thread, or so that the frame can be shared by concurrent registrations.
+  void complete_frame(Frame& frame) const {
+    require_frame(frame, "complete_frame");
+    ensure_levels(frame);
+    if (options.dense_refinement) ensure_normals(frame);
+  }
+
+  /// Registers two described frames with the global stages; the answer is
+  /// bit-identical to register_pair on the clouds they were made from.
+  RegistrationResult register_frames(Frame& source, Frame& target) const {
+    return register_frames_impl(source, target, nullptr);
+  }
+
+  /// As above with a motion prior: first the dense refinement from
+  /// `T_target_source_guess` and the final check (the prior path); only when
+  /// that fails, the global stages (result.path, result.prior_message).
+  /// Throws invalid_argument for a guess that is not a finite rigid transform.
+  RegistrationResult register_frames(Frame& source, Frame& target, const Transform& T_target_source_guess) const {
+    require_rigid(T_target_source_guess, "register_frames: T_target_source_guess");
+    return register_frames_impl(source, target, &T_target_source_guess);
+  }
+
   /// Registers `source` to `target`: the result's T_target_source maps
   /// source points into the target frame. Accepts any cloud type with
   /// cloud_traits (core/point_traits.hpp). Throws invalid_argument on an
   /// empty cloud or NaN/Inf coordinates; other problems are a status.
+  /// Describes both clouds and calls register_frames.
   template <class SourceCloud, class TargetCloud>
   RegistrationResult register_pair(const SourceCloud& source, const TargetCloud& target) const {
     const Points3d source_input = to_points3d(source);
@@ -241,36 +280,137 @@ class Pipeline {
     require_finite_cloud(source_input.cast<float>(), 1, "register_pair (source)");
     require_finite_cloud(target_input.cast<float>(), 1, "register_pair (target)");
     validate_options();
+    // Both clouds shift by the target's centroid (docs/pipeline.md).
     Eigen::Vector3d offset = target_input.rowwise().mean();
     if (offset.norm() <= options.recentre_beyond_m) offset.setZero();
     const Points3f source_points = (source_input.colwise() - offset).cast<float>();
     const Points3f target_points = (target_input.colwise() - offset).cast<float>();
-    RegistrationResult r = register_local(source_points, target_points);
-    if (!offset.isZero()) {
-      // T in the input frame = translation(offset) * T_local * translation(-offset).
-      const auto shift_back = [&offset](Transform& T) { T.block<3, 1>(0, 3) += offset - T.block<3, 3>(0, 0) * offset; };
-      shift_back(r.T_target_source);
-      shift_back(r.T_coarse);
-      for (Transform& T : r.T_fine_steps) shift_back(T);
-    }
-    return r;
-  }
-
- private:
-  /// register_pair on clouds already in a frame near the origin.
-  RegistrationResult register_local(const Points3f& source_points, const Points3f& target_points) const {
-    using clock = std::chrono::steady_clock;
-    const auto start = clock::now();
-
-    CloudFeatures clouds[2];
+    const auto start = std::chrono::steady_clock::now();
+    Frame frames[2];
     const Points3f* raw[2] = {&source_points, &target_points};
     // One subset seed for both clouds: the same input gives the same subset.
 #if defined(_OPENMP)
 #pragma omp parallel for num_threads(options.threads > 1 ? 2 : 1) schedule(static)
 #endif
-    for (int c = 0; c < 2; ++c) clouds[c] = describe(*raw[c], options.seed);
-    CloudFeatures& src = clouds[0];
-    CloudFeatures& tgt = clouds[1];
+    for (int c = 0; c < 2; ++c) {
+      frames[c] = describe_local(*raw[c], offset);
+      ensure_levels(frames[c]);
+    }
+    RegistrationResult r = register_frames_impl(frames[0], frames[1], nullptr);
+    r.total_ms = detail::elapsed_ms(start);
+    return r;
+  }
+
+ private:
+  /// Preprocessing of a cloud already shifted by `origin`; levels and normals come later.
+  Frame describe_local(const Points3f& points, const Eigen::Vector3d& origin) const {
+    const auto start = std::chrono::steady_clock::now();
+    Frame f;
+    f.features = preprocess_cloud(points, options.seed, sampler, options);
+    f.origin = origin;
+    f.seed = options.seed;
+    f.level_sizes = detector.sizes;
+    f.describe_ms = detail::elapsed_ms(start);
+    return f;
+  }
+
+  void ensure_levels(Frame& f) const {
+    if (f.levels_ready) return;
+    const auto start = std::chrono::steady_clock::now();
+    describe_levels(f.features, detector, descriptor, options);
+    f.levels_ready = true;
+    f.lazy_ms += detail::elapsed_ms(start);
+  }
+
+  /// The target's refinement normals: once per frame, however many sources.
+  void ensure_normals(Frame& f) const {
+    if (f.normals_ready) return;
+    const auto start = std::chrono::steady_clock::now();
+    f.features.refinement_normals = estimate_normals(*f.features.dense_tree, options.dense_normals, options.threads);
+    f.features.weak_direction = least_constrained_direction(f.features.refinement_normals);
+    f.normals_ready = true;
+    f.lazy_ms += detail::elapsed_ms(start);
+  }
+
+  void require_frame(const Frame& f, const std::string& what) const {
+    if (f.empty()) throw invalid_argument(what + " is empty; make it with Pipeline::describe_frame");
+    if (f.seed != options.seed || f.level_sizes != detector.sizes) {
+      throw invalid_argument(what + " was described by a pipeline with another seed or other levels");
+    }
+  }
+
+  static void require_rigid(const Transform& T, const std::string& what) {
+    if (!T.allFinite()) throw invalid_argument(what + " has a NaN or infinite entry");
+    if (T(3, 0) != 0 || T(3, 1) != 0 || T(3, 2) != 0 || T(3, 3) != 1) {
+      throw invalid_argument(what + ": expected the bottom row 0 0 0 1");
+    }
+    const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
+    const double off = (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
+    if (!(off <= 1e-6) || R.determinant() <= 0) {
+      throw invalid_argument(what + ": the left 3x3 is not a rotation (max |R^T R - I| = " + std::to_string(off) + ")");
+    }
+  }
+
+  /// register_frames in the frames' local coordinates, then back:
+  /// T = translation(o_t) * T_local * translation(-o_s).
+  RegistrationResult register_frames_impl(Frame& source, Frame& target, const Transform* guess) const {
+    require_frame(source, "register_frames: the source frame");
+    require_frame(target, "register_frames: the target frame");
+    validate_options();
+    const Eigen::Vector3d& o_s = source.origin;
+    const Eigen::Vector3d& o_t = target.origin;
+    const bool shifted = !o_s.isZero() || !o_t.isZero();
+    Transform guess_local = Transform::Identity();
+    if (guess) {
+      guess_local = *guess;
+      guess_local.block<3, 1>(0, 3) += guess->block<3, 3>(0, 0) * o_s - o_t;
+    }
+    RegistrationResult r = register_local(source, target, guess ? &guess_local : nullptr);
+    if (shifted) {
+      const auto shift_back = [&o_s, &o_t](Transform& T) { T.block<3, 1>(0, 3) += o_t - T.block<3, 3>(0, 0) * o_s; };
+      shift_back(r.T_target_source);
+      shift_back(r.T_coarse);
+      for (Transform& T : r.T_fine_steps) shift_back(T);
+      // The perturbation [Exp(w) | v] rotates about the target's local
+      // origin; about the input origin it is (w, v + o_t x w) = A (w, v).
+      Information6d A_inverse = Information6d::Identity();
+      A_inverse.bottomLeftCorner<3, 3>() = -skew(o_t);
+      r.information = A_inverse.transpose() * r.information * A_inverse;
+    }
+    return r;
+  }
+
+  static Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+    Eigen::Matrix3d S;
+    S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+    return S;
+  }
+
+  /// The prior path: the dense refinement (or, without it, the fine stage)
+  /// from the guess, and the final check. Returns whether it passed.
+  bool refine_from_prior(RegistrationResult& r, Frame& source, Frame& target, const Transform& guess) const {
+    double fine_ms = 0.0, dense_ms = 0.0;
+    r.T_coarse = guess;
+    r.T_target_source = guess;
+    if (options.dense_refinement) {
+      ensure_normals(target);
+      dense_refine_and_verify(r, source.features, target.features, dense_ms);
+    } else {
+      // Without the dense refinement the fine stage refines, and the
+      // superpoint verifier checks (docs/pipeline.md).
+      ensure_levels(source);
+      ensure_levels(target);
+      refine(r, source.features, target.features, fine_ms, dense_ms);
+    }
+    return r.ok();
+  }
+
+  /// The stages on two frames already in a frame near the origin.
+  RegistrationResult register_local(Frame& source_frame, Frame& target_frame, const Transform* guess) const {
+    using clock = std::chrono::steady_clock;
+    const auto start = clock::now();
+    CloudFeatures& src = source_frame.features;
+    CloudFeatures& tgt = target_frame.features;
 
     RegistrationResult r;
     r.source_points = static_cast<int>(src.voxels);
@@ -285,12 +425,28 @@ class Pipeline {
       return finish(r, start);
     }
     for (int c = 0; c < 2; ++c) {
-      if (clouds[c].degeneracy.degenerate) {
+      const CloudFeatures& cloud = c == 0 ? src : tgt;
+      if (cloud.degeneracy.degenerate) {
         r.status = Status::degenerate;
-        r.message = std::string(c == 0 ? "the source " : "the target ") + clouds[c].degeneracy.reason;
+        r.message = std::string(c == 0 ? "the source " : "the target ") + cloud.degeneracy.reason;
         return finish(r, start);
       }
     }
+    if (guess) {
+      auto t = clock::now();
+      RegistrationResult trial = r;
+      const bool passed = refine_from_prior(trial, source_frame, target_frame, *guess);
+      const double prior_ms = detail::elapsed_ms(t);
+      if (passed) {
+        trial.path = RegistrationPath::prior;
+        trial.stage_times.push_back({"prior_refine", prior_ms});
+        return finish(trial, start);
+      }
+      r.prior_message = std::string(to_string(trial.status)) + (trial.message.empty() ? "" : ": " + trial.message);
+      r.stage_times.push_back({"prior_refine", prior_ms});
+    }
+    ensure_levels(source_frame);
+    ensure_levels(target_frame);
     r.stage_times.push_back({"detector", src.detector_ms + tgt.detector_ms});
     r.stage_times.push_back({"descriptor", src.descriptor_ms + tgt.descriptor_ms});
 
@@ -336,10 +492,9 @@ class Pipeline {
     }
     double coarse_ms = 0.0, fine_ms = 0.0, dense_ms = 0.0;
     if (options.dense_refinement) {
-      // Once per pair: every coarse answer tried refines against the same target.
+      // Once per target frame: every coarse answer tried refines against the same target.
       t = clock::now();
-      tgt.refinement_normals = estimate_normals(*tgt.dense_tree, options.dense_normals, options.threads);
-      tgt.weak_direction = least_constrained_direction(tgt.refinement_normals);
+      ensure_normals(target_frame);
       dense_ms += detail::elapsed_ms(t);
     }
     RegistrationResult best;
@@ -446,10 +601,19 @@ class Pipeline {
       }
     }
     fine_ms += detail::elapsed_ms(t);
+    dense_refine_and_verify(r, src, tgt, dense_ms);
+  }
 
+  /// The dense refinement from r.T_target_source and the final check (or,
+  /// without the dense refinement, the superpoint verifier); sets r's
+  /// transform, support ratios, information and status. The tail of
+  /// refine(), and the whole of the prior path.
+  void dense_refine_and_verify(RegistrationResult& r, const CloudFeatures& src, const CloudFeatures& tgt,
+                               double& dense_ms) const {
+    using clock = std::chrono::steady_clock;
+    auto t = clock::now();
     if (!options.dense_refinement) {
       // Without the dense refinement the fine superpoints are checked instead.
-      t = clock::now();
       const double confidence = options.only_coarse ? r.coarse_confidence : r.fine_confidence;
       const SuperpointCheck check = SuperpointVerifier{options.superpoint_check}.check(
           src.levels.back().points, r.T_target_source, *tgt.dense_tree, tgt.levels.back().points, confidence);
@@ -468,6 +632,7 @@ class Pipeline {
       const PointToPlaneIcpResult icp = dense_refiner.refine(src.dense, *tgt.dense_tree, target_normals, r.T_target_source);
       dense_ms += detail::elapsed_ms(t);
       r.T_target_source = icp.T_target_source;
+      r.information = icp.information;
       r.inlier_ratio = icp.inlier_ratio;
       r.structure_ratio = icp.structure_ratio;
       r.weak_direction_support = weak_direction_support(src.dense, icp.T_target_source, tgt.dense, target_normals,

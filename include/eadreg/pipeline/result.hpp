@@ -27,6 +27,17 @@ inline const char* to_string(Status status) {
   return "unknown";
 }
 
+/// Which path of register_frames gave the answer (docs/odometry.md).
+enum class RegistrationPath {
+  global,  ///< the global stages (coarse, fine, dense refinement): no prior, or the prior's answer failed the final check
+  prior,   ///< the dense refinement from the caller's T_target_source_guess passed the final check
+};
+
+inline const char* to_string(RegistrationPath path) { return path == RegistrationPath::prior ? "prior" : "global"; }
+
+/// 6x6 information matrix of a pose, order (omega, v): see RegistrationResult::information.
+using Information6d = Eigen::Matrix<double, 6, 6>;
+
 /// Wall time of one stage, in milliseconds (monotonic clock).
 struct StageTime {
   std::string stage;
@@ -43,6 +54,15 @@ struct RegistrationResult {
   std::vector<Transform> T_fine_steps;                ///< accumulated transform after each DDIM step (eq. 15)
   int coarse_k = 0;                ///< K of the coarse candidates the result came from (PipelineOptions::retry_coarse_k)
   int coarse_hypothesis = 0;       ///< which coarse answer, best supported first, the result started from
+  RegistrationPath path = RegistrationPath::global;  ///< prior: answered by the refinement from the guess
+  std::string prior_message;       ///< why the guess was not accepted ("" without a guess or when path == prior)
+  /// Of T_target_source, from the final point-to-plane refinement's normal
+  /// equations (PointToPlaneIcpResult::information): tangent order
+  /// (omega_x, omega_y, omega_z, v_x, v_y, v_z) with the true pose
+  /// [Exp(omega) | v] * T_target_source, i.e. a perturbation in the target
+  /// frame, rotation in radians, translation in metres. Zero when there was
+  /// no dense refinement (docs/result.md).
+  Information6d information = Information6d::Zero();
 
   double coarse_confidence = 0.0;  ///< mean predicted confidence w_i of the coarse correspondences (eq. 8)
   double fine_confidence = 0.0;    ///< mean confidence of the last fine step

@@ -44,6 +44,15 @@ struct PointToPlaneIcpResult {
   double rmse = 0.0;          ///< point-to-plane, over correspondences, metres
   double min_information_eigenvalue = 0.0;  ///< of the normalised information matrix
   bool degenerate = false;
+  /// Information of T_target_source at the last iteration: H / sigma^2, with
+  /// H = sum w J J^T the Gauss-Newton normal matrix (Huber weights w,
+  /// J = [p x n, n]) and sigma^2 = sum w r^2 / (correspondences - 6) the
+  /// plane residuals' variance, so H^-1 sigma^2 is the covariance of the
+  /// step. Order (omega, v): the true pose is [Exp(omega) | v] * T_target_source.
+  /// It assumes independent residuals, so it describes the spread from point
+  /// noise, not from wrong correspondences or motion distortion. Zero when
+  /// the last iteration had fewer than 7 correspondences.
+  Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Zero();
 };
 
 /// Dense refinement policy: point-to-plane Gauss-Newton with a Huber kernel.
@@ -81,7 +90,7 @@ class PointToPlaneIcp {
       const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
       const Eigen::Vector3d t = T.topRightCorner<3, 1>();
       int count = 0, structure = 0;
-      double squared_sum = 0.0;
+      double squared_sum = 0.0, weighted_squared_sum = 0.0;
       const float gate2 = static_cast<float>(gate * gate);
       for (Eigen::Index i = 0; i < source_d.cols(); ++i) {
         const Eigen::Vector3d p = R * source_d.col(i) + t;
@@ -98,6 +107,7 @@ class PointToPlaneIcp {
         H.noalias() += w * J * J.transpose();
         g.noalias() += w * J * r;
         squared_sum += r * r;
+        weighted_squared_sum += w * r * r;
         ++count;
         if (std::abs(n.z()) < options.structure_max_normal_z) ++structure;
       }
@@ -108,8 +118,11 @@ class PointToPlaneIcp {
       result.rmse = count > 0 ? std::sqrt(squared_sum / count) : 0.0;
       if (count < 6) {
         result.degenerate = true;
+        result.information.setZero();
         break;
       }
+      result.information.setZero();
+      if (count > 6 && weighted_squared_sum > 0.0) result.information = H * ((count - 6) / weighted_squared_sum);
       // Degeneracy: eigenvalues of the information matrix with rotation
       // expressed at a 10 m lever arm, per correspondence, so the threshold
       // does not depend on point count or scene scale units.

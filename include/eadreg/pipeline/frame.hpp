@@ -1,0 +1,73 @@
+#pragma once
+// A scan described once for registration (DESIGN.md §7): what the pipeline
+// computes from one cloud alone, so that a SLAM frontend registering scan k
+// to k-1 and then k+1 to k describes each scan once. Made by
+// Pipeline::describe_frame; registered by Pipeline::register_frames
+// (docs/odometry.md).
+//
+// What is computed when:
+//   at describe_frame: the preprocessed cloud (voxel grid + subset), its
+//     kd-tree and the degeneracy tests: everything the prior path needs of
+//     a source;
+//   lazily, on the first register_frames that needs it (or complete_frame):
+//     the superpoint levels and their descriptors (only the global path
+//     needs them: FPFH is most of a pair's time), and the refinement normals
+//     and weak direction of a target (48 nearest within 3 m, once per frame
+//     however many sources are registered to it).
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "eadreg/core/types.hpp"
+#include "eadreg/correspondence/features.hpp"
+#include "eadreg/features/degeneracy.hpp"
+#include "eadreg/search/kdtree.hpp"
+
+namespace eadreg {
+
+/// Superpoints of one level with their descriptors and uncertainties.
+struct LevelFeatures {
+  Points3f points;
+  Descriptors descriptors;
+  Eigen::VectorXf uncertainties;
+  SuperpointsRef ref() const { return {points, descriptors, uncertainties}; }
+};
+
+/// Everything computed from one cloud alone.
+struct CloudFeatures {
+  Points3f dense;                       ///< preprocessed cloud
+  Eigen::Index voxels = 0;
+  std::vector<LevelFeatures> levels;    ///< coarse first
+  std::unique_ptr<KdTree3f> dense_tree;
+  Points3f refinement_normals;          ///< the target's, for the dense refinement; set by the pipeline
+  Eigen::Vector2d weak_direction{1.0, 0.0};  ///< least_constrained_direction() of refinement_normals
+  CloudDegeneracy degeneracy;           ///< when degenerate, no levels are computed
+  double preprocess_ms = 0, detector_ms = 0, descriptor_ms = 0;
+};
+
+/// One described scan. Cheap to move, not copyable (it owns a kd-tree).
+/// Registering may complete its lazy parts, so register_frames takes frames
+/// by reference: one frame must not be in two registrations at once unless
+/// Pipeline::complete_frame was called on it first.
+struct Frame {
+  CloudFeatures features;  ///< in the frame's local coordinates (input minus `origin`)
+  /// The input-frame point that is the local origin: the cloud's centroid
+  /// when it is farther than PipelineOptions::recentre_beyond_m from the
+  /// origin (UTM coordinates), else zero (sensor-frame scans are not shifted).
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  bool levels_ready = false;   ///< superpoints and descriptors computed (or not needed: too few points, degenerate)
+  bool normals_ready = false;  ///< refinement_normals and weak_direction computed
+  /// What it was described with; register_frames rejects a frame described
+  /// by a pipeline with another seed or other levels.
+  std::uint64_t seed = 0;
+  std::vector<std::size_t> level_sizes;
+  /// Wall time of describe_frame, and of the lazy parts when they were computed (ms).
+  double describe_ms = 0.0, lazy_ms = 0.0;
+
+  bool empty() const { return !features.dense_tree; }
+  /// Distinct points after the voxel grid.
+  Eigen::Index points() const { return features.voxels; }
+};
+
+}  // namespace eadreg
