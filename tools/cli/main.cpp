@@ -16,6 +16,7 @@
 #include "common.hpp"
 #include "dump.hpp"
 #include "json.hpp"
+#include "odometry.hpp"
 #include "progress.hpp"
 #include "view.hpp"
 
@@ -41,6 +42,9 @@ const char* kUsage =
     "                  --fine-state real|zero|noise (what F_f sees as C_t; zero/noise are ablations)\n"
     "  eadreg view SRC TGT --out FILE.png|svg [--T F] [--gt F] [--weights F] [--correspondences N]\n"
     "              [--correct-within M] [pipeline options]   (T files: 12 or 16 numbers, row-major)\n"
+    "  eadreg odometry (--kitti ROOT --seq SS | --scans DIR) --out POSES.txt [--prior none|constant-velocity]\n"
+    "              [--first N] [--last M] [--skip K] [--replace FRAME:SCAN] [--max-gap N] [--json OUT]\n"
+    "              [--weights F] [pipeline options]   (docs/odometry.md)\n"
     "scans: KITTI .bin, .ply or .pcd\n";
 
 std::set<std::string> with(std::set<std::string> a, const std::set<std::string>& b) {
@@ -175,6 +179,7 @@ int main(int argc, char** argv) {
     if (command == "eval") return cmd_eval(rest);
     if (command == "dump") return eadreg::cli::cmd_dump(rest);
     if (command == "view") return eadreg::cli::cmd_view(rest);
+    if (command == "odometry") return eadreg::cli::cmd_odometry(rest);
     if (command == "-h" || command == "--help" || command == "help") {
       std::printf("%s", kUsage);
       return 0;

@@ -261,10 +261,11 @@ class Pipeline {
   /// As above with a motion prior: first the dense refinement from
   /// `T_target_source_guess` and the final check (the prior path); only when
   /// that fails, the global stages (result.path, result.prior_message).
-  /// Throws invalid_argument for a guess that is not a finite rigid transform.
+  /// Throws invalid_argument for a guess that is not a finite rigid transform
+  /// (within 1e-3; it is projected onto the nearest rotation).
   RegistrationResult register_frames(Frame& source, Frame& target, const Transform& T_target_source_guess) const {
-    require_rigid(T_target_source_guess, "register_frames: T_target_source_guess");
-    return register_frames_impl(source, target, &T_target_source_guess);
+    const Transform guess = rigid_guess(T_target_source_guess, "register_frames: T_target_source_guess");
+    return register_frames_impl(source, target, &guess);
   }
 
   /// Registers `source` to `target`: the result's T_target_source maps
@@ -339,16 +340,22 @@ class Pipeline {
     }
   }
 
-  static void require_rigid(const Transform& T, const std::string& what) {
+  /// A guess within 1e-3 of a rigid transform (as the KITTI readers accept,
+  /// core/io), projected onto the nearest one; invalid_argument otherwise.
+  static Transform rigid_guess(const Transform& T, const std::string& what) {
     if (!T.allFinite()) throw invalid_argument(what + " has a NaN or infinite entry");
-    if (T(3, 0) != 0 || T(3, 1) != 0 || T(3, 2) != 0 || T(3, 3) != 1) {
-      throw invalid_argument(what + ": expected the bottom row 0 0 0 1");
-    }
+    const double bottom = (T.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).cwiseAbs().maxCoeff();
+    if (!(bottom <= 1e-9)) throw invalid_argument(what + ": expected the bottom row 0 0 0 1");
     const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
     const double off = (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
-    if (!(off <= 1e-6) || R.determinant() <= 0) {
+    if (!(off <= 1e-3) || R.determinant() <= 0) {
       throw invalid_argument(what + ": the left 3x3 is not a rotation (max |R^T R - I| = " + std::to_string(off) + ")");
     }
+    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Transform rigid = Transform::Identity();
+    rigid.topLeftCorner<3, 3>() = svd.matrixU() * svd.matrixV().transpose();
+    rigid.topRightCorner<3, 1>() = T.topRightCorner<3, 1>();
+    return rigid;
   }
 
   /// register_frames in the frames' local coordinates, then back:

@@ -1,0 +1,145 @@
+#pragma once
+// Frame-to-frame LiDAR odometry on Pipeline::register_frames: each scan is
+// described once (pipeline/frame.hpp), the motion prior is the last
+// relative motion (constant velocity) or none, and a frame that cannot be
+// registered is a gap, never a silent identity. docs/odometry.md.
+//
+//   eadreg::Odometry<> odometry(pipeline);
+//   for (k...) {
+//     const eadreg::OdometryStep& s = odometry.add(k, scan_k);
+//     if (s.has_pose) use(s.T_world_sensor);   // sensor k into sensor frame of the first scan
+//   }
+#include <chrono>
+#include <cstddef>
+#include <optional>
+#include <string>
+#include <utility>
+
+#include "eadreg/core/error.hpp"
+#include "eadreg/core/types.hpp"
+#include "eadreg/pipeline/frame.hpp"
+#include "eadreg/pipeline/pipeline.hpp"
+#include "eadreg/pipeline/result.hpp"
+
+namespace eadreg {
+
+/// Where the guess of each registration comes from.
+enum class MotionPrior {
+  none,               ///< every frame takes the global path
+  constant_velocity,  ///< T_{k-1,k} = T_{k-2,k-1}, after an ok registration between the two frames before
+};
+
+inline const char* to_string(MotionPrior p) { return p == MotionPrior::none ? "none" : "constant-velocity"; }
+
+inline MotionPrior motion_prior_from_string(const std::string& text) {
+  if (text == "none") return MotionPrior::none;
+  if (text == "constant-velocity" || text == "cv") return MotionPrior::constant_velocity;
+  throw invalid_argument("motion prior: expected 'none' or 'constant-velocity', found '" + text + "'");
+}
+
+struct OdometryOptions {
+  MotionPrior prior = MotionPrior::constant_velocity;
+  /// Consecutive frames that may fail to register to the last registered
+  /// one; the next failure starts a new segment (below).
+  int max_gap = 5;
+};
+
+/// What happened to one added scan.
+struct OdometryStep {
+  std::size_t id = 0;         ///< the caller's frame id
+  /// False: the scan could not be registered (result.status not ok); it has
+  /// no pose, and the next scan is registered to the last one that has.
+  bool has_pose = false;
+  /// Maps this scan's points into the frame of the first scan (valid when has_pose).
+  Transform T_world_sensor = Transform::Identity();
+  /// A new chain: the first scan, or the scan after more than max_gap
+  /// failures. Its pose is the last known pose: the chains' relative
+  /// placement is unknown, so poses of different segments are not comparable.
+  bool segment_start = false;
+  int segment = 0;
+  bool registered = false;    ///< a registration ran (false for a segment start)
+  std::size_t reference = 0;  ///< id of the scan it was registered to
+  bool guessed = false;       ///< a motion prior was given
+  RegistrationResult result;  ///< of the registration (default when !registered)
+  double ms = 0.0;            ///< describe_frame + register_frames, wall time
+};
+
+template <class PipelineType = Pipeline<>>
+class Odometry {
+ public:
+  explicit Odometry(const PipelineType& pipeline, OdometryOptions options = {})
+      : pipeline_(pipeline), options_(options) {
+    if (options_.max_gap < 0) throw invalid_argument("Odometry: max_gap must be >= 0");
+  }
+
+  /// Describes `cloud` once and registers it to the last scan with a pose.
+  template <class Cloud>
+  const OdometryStep& add(std::size_t id, const Cloud& cloud) {
+    const auto start = std::chrono::steady_clock::now();
+    Frame frame = pipeline_.describe_frame(cloud);
+    step_ = OdometryStep{};
+    step_.id = id;
+    if (!reference_) {
+      start_segment(std::move(frame), start);
+      return step_;
+    }
+    step_.registered = true;
+    step_.reference = reference_id_;
+    step_.guessed = options_.prior == MotionPrior::constant_velocity && velocity_;
+    step_.result = step_.guessed ? pipeline_.register_frames(frame, *reference_, *velocity_)
+                                 : pipeline_.register_frames(frame, *reference_);
+    if (step_.result.ok()) {
+      step_.has_pose = true;
+      step_.T_world_sensor = T_world_reference_ * step_.result.T_target_source;
+      step_.segment = segment_;
+      // The prior holds only between consecutive scans of the sequence.
+      velocity_ = step_.result.T_target_source;
+      T_world_reference_ = step_.T_world_sensor;
+      reference_ = std::move(frame);
+      reference_id_ = id;
+      gap_ = 0;
+    } else {
+      velocity_.reset();
+      if (++gap_ > options_.max_gap) {
+        RegistrationResult failed = std::move(step_.result);
+        ++segment_;
+        start_segment(std::move(frame), start);
+        step_.registered = true;
+        step_.reference = reference_id_before_;
+        step_.result = std::move(failed);
+        return step_;
+      }
+      step_.segment = segment_;
+    }
+    step_.ms = detail::elapsed_ms(start);
+    return step_;
+  }
+
+  int segments() const { return segment_ + 1; }
+
+ private:
+  void start_segment(Frame frame, std::chrono::steady_clock::time_point start) {
+    reference_id_before_ = reference_id_;
+    step_.has_pose = true;
+    step_.segment_start = true;
+    step_.segment = segment_;
+    step_.T_world_sensor = T_world_reference_;
+    reference_ = std::move(frame);
+    reference_id_ = step_.id;
+    velocity_.reset();
+    gap_ = 0;
+    step_.ms = detail::elapsed_ms(start);
+  }
+
+  const PipelineType& pipeline_;
+  OdometryOptions options_;
+  std::optional<Frame> reference_;
+  std::size_t reference_id_ = 0, reference_id_before_ = 0;
+  Transform T_world_reference_ = Transform::Identity();
+  std::optional<Transform> velocity_;
+  int gap_ = 0;
+  int segment_ = 0;
+  OdometryStep step_;
+};
+
+}  // namespace eadreg

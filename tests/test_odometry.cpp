@@ -1,0 +1,181 @@
+// The frontend API (pipeline/frame.hpp, Pipeline::register_frames, the
+// odometry in odometry/odometry.hpp) on simulated scans with fixture weights
+// (tests/fixture_model.hpp): register_frames is register_pair, the prior
+// path answers when the prior is right and the global path when it is not,
+// the information matrix predicts the spread of answers over noise draws,
+// and the odometry over a short sequence stays near the simulator's poses.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include <eadreg/eadreg.hpp>
+#include <eadreg/odometry/odometry.hpp>
+#include <eadreg/odometry/trajectory_metrics.hpp>
+#include <eadreg/sim/simulator.hpp>
+
+#include "fixture_model.hpp"
+
+namespace {
+
+std::shared_ptr<const eadreg::Model> fixture() {
+  static const auto model = eadreg::Model::from_weights(eadreg_test::fixture_weights());
+  return model;
+}
+
+const eadreg::sim::ScanPair& frontend_pair() {
+  static const eadreg::sim::ScanPair pair = [] {
+    eadreg::sim::SimConfig config;
+    config.seed = 11;
+    return eadreg::sim::make_pair(config, 5, 3);
+  }();
+  return pair;
+}
+
+/// (omega, v) with T = [Exp(omega) | v] * T_reference: the order of RegistrationResult::information.
+Eigen::Matrix<double, 6, 1> tangent_error(const eadreg::Transform& T, const eadreg::Transform& T_reference) {
+  const Eigen::Matrix3d dR = T.topLeftCorner<3, 3>() * T_reference.topLeftCorner<3, 3>().transpose();
+  const Eigen::AngleAxisd aa(dR);
+  Eigen::Matrix<double, 6, 1> e;
+  e.head<3>() = aa.angle() * aa.axis();
+  e.tail<3>() = T.topRightCorner<3, 1>() - dR * T_reference.topRightCorner<3, 1>();
+  return e;
+}
+
+}  // namespace
+
+TEST_CASE("register_frames is register_pair; the prior path and its fallback", "[odometry]") {
+  const auto& pair = frontend_pair();
+  const eadreg::Pipeline<> pipeline(fixture());
+  const eadreg::RegistrationResult reference = pipeline.register_pair(pair.source.xyz, pair.target.xyz);
+  REQUIRE(reference.ok());
+  eadreg::Frame source = pipeline.describe_frame(pair.source.xyz);
+  eadreg::Frame target = pipeline.describe_frame(pair.target.xyz);
+  CHECK_FALSE(source.levels_ready);  // lazy: only the global path needs descriptors
+  const eadreg::RegistrationResult global = pipeline.register_frames(source, target);
+  CHECK(global.T_target_source == reference.T_target_source);
+  CHECK(global.path == eadreg::RegistrationPath::global);
+  CHECK(source.levels_ready);
+  CHECK(target.normals_ready);
+
+  // A prior near the truth: answered by the refinement alone.
+  eadreg::Transform near = pair.T_target_source;
+  near.block<3, 1>(0, 3) += Eigen::Vector3d(0.2, -0.1, 0.05);
+  eadreg::Frame fresh = pipeline.describe_frame(pair.source.xyz);
+  const eadreg::RegistrationResult prior = pipeline.register_frames(fresh, target, near);
+  INFO(prior.message);
+  REQUIRE(prior.ok());
+  CHECK(prior.path == eadreg::RegistrationPath::prior);
+  CHECK(prior.prior_message.empty());
+  CHECK_FALSE(fresh.levels_ready);
+  const eadreg::PairMetrics e = eadreg::evaluate_pair(prior.T_target_source, pair.T_target_source);
+  CHECK(e.rte_m < 0.1);
+  CHECK(e.rre_deg < 0.2);
+  CHECK(prior.information.allFinite());
+  CHECK(prior.information.ldlt().isPositive());
+
+  // A prior 8 m off fails the final check; the global stages answer as without a prior.
+  eadreg::Transform far = pair.T_target_source;
+  far(0, 3) += 8.0;
+  const eadreg::RegistrationResult fallback = pipeline.register_frames(fresh, target, far);
+  CHECK(fallback.path == eadreg::RegistrationPath::global);
+  CHECK_FALSE(fallback.prior_message.empty());
+  CHECK(fallback.T_target_source == reference.T_target_source);
+
+  // Bad input.
+  eadreg::Frame empty;
+  CHECK_THROWS_AS(pipeline.register_frames(empty, target), eadreg::invalid_argument);
+  eadreg::Transform sheared = near;
+  sheared(0, 1) += 0.1;
+  CHECK_THROWS_WITH(pipeline.register_frames(fresh, target, sheared), Catch::Contains("not a rotation"));
+  eadreg::PipelineOptions other;
+  other.seed = 5;
+  const eadreg::Pipeline<> reseeded(fixture(), other);
+  CHECK_THROWS_WITH(reseeded.register_frames(fresh, target), Catch::Contains("another seed"));
+}
+
+TEST_CASE("the information matrix predicts the spread of answers over noise draws", "[odometry][information]") {
+  // Noise-free scans, then 2 cm Gaussian noise on the source, drawn afresh:
+  // the answers' covariance should be the inverse information (Gauss-Newton).
+  eadreg::sim::SimConfig config;
+  config.seed = 11;
+  config.noise = false;
+  const eadreg::sim::ScanPair pair = eadreg::sim::make_pair(config, 5, 1);
+  const eadreg::Pipeline<> pipeline(fixture());
+  eadreg::Frame target = pipeline.describe_frame(pair.target.xyz);
+  constexpr int draws = 16;
+  std::mt19937 rng(1);
+  std::normal_distribution<float> noise(0.0f, 0.02f);
+  std::vector<Eigen::Matrix<double, 6, 1>> errors;
+  Eigen::Matrix<double, 6, 6> predicted = Eigen::Matrix<double, 6, 6>::Zero();
+  for (int d = 0; d < draws; ++d) {
+    eadreg::Points3f noisy = pair.source.xyz;
+    for (Eigen::Index i = 0; i < noisy.size(); ++i) noisy.data()[i] += noise(rng);
+    eadreg::Frame source = pipeline.describe_frame(noisy);
+    const eadreg::RegistrationResult r = pipeline.register_frames(source, target, pair.T_target_source);
+    REQUIRE(r.ok());
+    REQUIRE(r.path == eadreg::RegistrationPath::prior);
+    errors.push_back(tangent_error(r.T_target_source, pair.T_target_source));
+    predicted += r.information.inverse();
+  }
+  predicted /= draws;
+  Eigen::Matrix<double, 6, 1> mean = Eigen::Matrix<double, 6, 1>::Zero();
+  for (const auto& e : errors) mean += e;
+  mean /= draws;
+  Eigen::Matrix<double, 6, 6> spread = Eigen::Matrix<double, 6, 6>::Zero();
+  for (const auto& e : errors) spread += (e - mean) * (e - mean).transpose();
+  spread /= draws - 1;
+  // Per axis within a factor of 3 (measured 0.4-1.9 with 20 draws); a
+  // missing sigma^2 or a swapped order is off by 10-1000x.
+  for (int a = 0; a < 6; ++a) {
+    const double ratio = std::sqrt(spread(a, a) / predicted(a, a));
+    INFO("axis " << a << ": empirical std " << std::sqrt(spread(a, a)) << ", predicted " << std::sqrt(predicted(a, a)));
+    CHECK(ratio > 1.0 / 3.0);
+    CHECK(ratio < 3.0);
+  }
+  // The mean squared Mahalanobis distance is ~6 for a right covariance.
+  const Eigen::Matrix<double, 6, 6> information = predicted.inverse();
+  double mahalanobis = 0.0;
+  for (const auto& e : errors) mahalanobis += (e - mean).dot(information * (e - mean));
+  mahalanobis /= draws;
+  CHECK(mahalanobis > 1.5);
+  CHECK(mahalanobis < 24.0);
+}
+
+TEST_CASE("odometry over a short simulated sequence, with a kidnapped frame", "[odometry]") {
+  eadreg::sim::SimConfig config;
+  config.seed = 11;
+  eadreg::sim::Simulator sim(config);
+  const eadreg::Pipeline<> pipeline(fixture());
+  eadreg::Odometry<> odometry(pipeline);
+  // Frame 5 is replaced by the scan of frame 65 (about 50 m further on).
+  constexpr int frames = 10, kidnapped = 5, kidnapped_scan = 65;
+  std::vector<eadreg::TrajectoryPose> poses(frames);
+  bool after_gap = false;
+  for (int k = 0; k < frames; ++k) {
+    const int scan = k == kidnapped ? kidnapped_scan : k;
+    const eadreg::OdometryStep& s = odometry.add(static_cast<std::size_t>(k), sim.scan(scan).xyz);
+    const eadreg::Transform truth = sim.T_target_source(scan, 0);
+    INFO("frame " << k << ": " << eadreg::to_string(s.result.status) << " " << s.result.message);
+    if (k == 0) CHECK(s.segment_start);
+    if (k > 0) CHECK(s.registered);
+    if (after_gap) CHECK(s.result.path == eadreg::RegistrationPath::global);
+    after_gap = s.registered && !s.result.ok();
+    if (k != kidnapped) CHECK(s.has_pose);
+    CHECK(s.segment == 0);
+    if (!s.has_pose) continue;
+    // Every pose given is right: never a silent identity or a wrong answer.
+    const eadreg::PairMetrics e = eadreg::evaluate_pair(s.T_world_sensor, truth);
+    CHECK(e.rte_m < 0.15);
+    CHECK(e.rre_deg < 0.3);
+    if (scan == k) poses[static_cast<std::size_t>(k)] = {true, s.segment, s.T_world_sensor, truth};
+    if (k >= 2 && (k < kidnapped || k > kidnapped + 2)) CHECK(s.result.path == eadreg::RegistrationPath::prior);
+  }
+  const eadreg::TrajectoryErrors errors = eadreg::trajectory_errors(poses, 3);
+  INFO("path " << errors.path_length_m << " m, drift " << errors.end_point_drift_m << " m");
+  CHECK(errors.path_length_m > 4.0);
+  CHECK(errors.end_point_drift_pct < 1.5);
+  CHECK(errors.pairs >= 4);
+  CHECK(errors.pair_rte_max_m < 0.1);
+}

@@ -1,0 +1,298 @@
+#pragma once
+// eadreg odometry: frame-to-frame registration over a sequence (docs/odometry.md).
+// Poses go out in the KITTI format, one line per frame first..last; a frame
+// without a pose (skipped, or not registered) is a line of 12 "nan".
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <time.h>
+
+#include <eadreg/eadreg.hpp>
+#include <eadreg/io/kitti_dataset.hpp>
+#include <eadreg/io/point_cloud_file.hpp>
+#include <eadreg/odometry/odometry.hpp>
+#include <eadreg/odometry/trajectory_metrics.hpp>
+
+#include "args.hpp"
+#include "common.hpp"
+#include "json.hpp"
+#include "progress.hpp"
+
+namespace eadreg::cli {
+
+namespace odometry_detail {
+
+inline double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const double pos = q * static_cast<double>(v.size() - 1);
+  const auto lo = static_cast<std::size_t>(std::floor(pos));
+  const std::size_t hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
+}
+
+/// "I:J" -> (I, J): scan J is read in place of frame I.
+inline std::pair<std::size_t, std::size_t> parse_replace(const std::string& text) {
+  const auto colon = text.find(':');
+  std::size_t a = 0, b = 0, used_a = 0, used_b = 0;
+  try {
+    if (colon != std::string::npos) {
+      a = std::stoul(text.substr(0, colon), &used_a);
+      b = std::stoul(text.substr(colon + 1), &used_b);
+    }
+  } catch (const std::exception&) {
+    used_a = 0;
+  }
+  if (colon == std::string::npos || used_a != colon || used_b != text.size() - colon - 1 || used_a == 0 || used_b == 0) {
+    throw usage_error("--replace: expected FRAME:SCAN (frame indices), found '" + text + "'");
+  }
+  return {a, b};
+}
+
+/// CPU time of this thread (ms): with one thread, the work itself, whatever
+/// else the machine runs.
+inline double thread_cpu_ms() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
+}
+
+struct FrameRecord {
+  std::size_t id = 0, scan = 0;
+  bool skipped = false;
+  double cpu_ms = 0.0;
+  double step_rte_m = -1.0, step_rre_deg = -1.0;  ///< of the registration against the ground truth; -1: none
+  OdometryStep step;
+};
+
+}  // namespace odometry_detail
+
+inline int cmd_odometry(const std::vector<std::string>& argv) {
+  using namespace odometry_detail;
+  const std::set<std::string> own{"kitti", "seq", "scans", "prior", "first", "last", "skip", "replace", "max-gap", "out", "json"};
+  std::set<std::string> valued = pipeline_valued_options();
+  valued.insert(own.begin(), own.end());
+  const Args args(argv, valued, pipeline_flags());
+  if (!args.positional().empty()) throw usage_error("odometry takes no positional argument, found '" + args.positional()[0] + "'");
+  const std::string out_path = args.require("out");
+  const bool kitti = args.has("kitti");
+  if (kitti == args.has("scans")) throw usage_error("odometry: give the scans with --kitti ROOT --seq SS or --scans DIR");
+  std::optional<io::KittiSequence> seq;
+  if (kitti) seq.emplace(args.get("kitti", ""), args.get("seq", "00"));
+  const std::string scan_dir = kitti ? "" : args.get("scans", "");
+  const auto scan_path = [&](std::size_t frame) { return kitti ? seq->scan_path(frame) : find_scan(scan_dir, frame); };
+  const auto scan_exists = [&](std::size_t frame) {
+    if (kitti) return std::ifstream(seq->scan_path(frame)).good();
+    try {
+      find_scan(scan_dir, frame);
+      return true;
+    } catch (const io_error&) {
+      return false;
+    }
+  };
+  const auto first = static_cast<std::size_t>(args.integer("first", 0, 0, 1 << 30));
+  std::size_t last = 0;
+  if (args.has("last")) {
+    last = static_cast<std::size_t>(args.integer("last", 0, 0, 1 << 30));
+  } else {
+    if (!scan_exists(first)) throw io_error(scan_path(first) + ": no scan for the first frame");
+    last = first;
+    while (scan_exists(last + 1)) ++last;
+  }
+  if (last <= first) throw usage_error("odometry: --last must be after --first");
+  const auto skip = static_cast<std::size_t>(args.integer("skip", 0, 0, 1 << 30));
+  if (skip == 1) throw usage_error("--skip 1 would skip every frame; use 0 (none) or >= 2");
+  std::map<std::size_t, std::size_t> replace;
+  if (args.has("replace")) replace.insert(parse_replace(args.get("replace", "")));
+  OdometryOptions odometry_options;
+  odometry_options.prior = motion_prior_from_string(args.get("prior", "constant-velocity"));
+  odometry_options.max_gap = static_cast<int>(args.integer("max-gap", 5, 0, 1 << 20));
+
+  const auto model = Model::load(resolve_model_path(args));
+  const Pipeline<> pipeline(model, pipeline_options(args));
+  Odometry<> odometry(pipeline, odometry_options);
+
+  std::vector<FrameRecord> records;
+  std::map<std::size_t, std::size_t> scan_of;  // frame id -> the scan read for it
+  Progress progress(last - first + 1);
+  for (std::size_t id = first; id <= last; ++id) {
+    FrameRecord rec;
+    rec.id = id;
+    const auto swapped = replace.find(id);
+    rec.scan = swapped == replace.end() ? id : swapped->second;
+    rec.skipped = skip > 0 && id != first && (id - first) % skip == 0;
+    scan_of[id] = rec.scan;
+    if (!rec.skipped) {
+      const auto scan = io::read_point_cloud(scan_path(rec.scan));
+      const double cpu0 = thread_cpu_ms();
+      rec.step = odometry.add(id, scan.xyz);
+      rec.cpu_ms = thread_cpu_ms() - cpu0;
+      if (rec.step.registered && kitti && seq->has_poses() && std::max(rec.scan, scan_of[rec.step.reference]) < seq->num_poses()) {
+        const PairMetrics m = evaluate_pair(rec.step.result.T_target_source,
+                                            seq->T_target_source(rec.scan, scan_of[rec.step.reference]));
+        rec.step_rte_m = m.rte_m;
+        rec.step_rre_deg = m.rre_deg;
+      }
+    }
+    records.push_back(std::move(rec));
+    progress.advance();
+  }
+  progress.finish();
+
+  // Poses: sensor frame, or KITTI's camera frame when there is a calib.txt.
+  const Transform Tr = kitti ? seq->T_camera_velodyne() : Transform::Identity();
+  const auto camera_pose = [&Tr](const Transform& T_world_sensor) { return Transform(Tr * T_world_sensor * Tr.inverse()); };
+  {
+    std::string text;
+    char buf[64];
+    for (const FrameRecord& rec : records) {
+      const bool has = !rec.skipped && rec.step.has_pose;
+      const Transform P = has ? camera_pose(rec.step.T_world_sensor) : Transform::Identity();
+      for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 4; ++c) {
+          if (has) {
+            std::snprintf(buf, sizeof buf, "%.9e", P(r, c));
+            text += buf;
+          } else {
+            text += "nan";
+          }
+          text += (r == 2 && c == 3) ? '\n' : ' ';
+        }
+      }
+    }
+    std::ofstream f(out_path);
+    if (!(f << text)) throw io_error(out_path + ": cannot write the poses");
+  }
+
+  // Summary.
+  std::vector<double> ms, cpu_ms;
+  std::vector<std::size_t> global_frames, failed_frames, segment_starts;
+  std::size_t processed = 0, prior_frames = 0;
+  for (const FrameRecord& rec : records) {
+    if (rec.skipped) continue;
+    ++processed;
+    ms.push_back(rec.step.ms);
+    cpu_ms.push_back(rec.cpu_ms);
+    if (rec.step.segment_start && rec.id != first) segment_starts.push_back(rec.id);
+    if (!rec.step.registered) continue;
+    if (!rec.step.result.ok()) failed_frames.push_back(rec.id);
+    if (rec.step.result.path == RegistrationPath::global) {
+      global_frames.push_back(rec.id);
+    } else {
+      ++prior_frames;
+    }
+  }
+  const auto list = [](const std::vector<std::size_t>& v) {
+    std::string s;
+    for (std::size_t i = 0; i < v.size(); ++i) s += (i ? " " : "") + std::to_string(v[i]);
+    return s.empty() ? std::string("-") : s;
+  };
+  std::printf("frames %zu..%zu: %zu registered scans (prior %s), %zu failed, %zu took the global path\n", first, last,
+              processed, to_string(odometry_options.prior), failed_frames.size(), global_frames.size());
+  std::printf("time per frame (describe + register, ms): median %.1f, p95 %.1f, max %.1f\n", percentile(ms, 0.5),
+              percentile(ms, 0.95), ms.empty() ? 0.0 : *std::max_element(ms.begin(), ms.end()));
+  std::printf("CPU time per frame (this thread, ms): median %.1f, p95 %.1f\n", percentile(cpu_ms, 0.5),
+              percentile(cpu_ms, 0.95));
+  std::printf("global path: %s\n", list(global_frames).c_str());
+  std::printf("not registered (no pose, 'nan' in %s): %s\n", out_path.c_str(), list(failed_frames).c_str());
+  for (const FrameRecord& rec : records) {
+    if (!rec.skipped && rec.step.registered && !rec.step.result.ok()) {
+      std::printf("  frame %zu -> %zu: %s: %s\n", rec.id, rec.step.reference, to_string(rec.step.result.status),
+                  rec.step.result.message.c_str());
+    }
+  }
+  if (!segment_starts.empty()) std::printf("new segments (chain broken) at: %s\n", list(segment_starts).c_str());
+
+  std::optional<TrajectoryErrors> errors;
+  if (kitti && seq->has_poses() && last < seq->num_poses()) {
+    std::vector<TrajectoryPose> poses(records.size());
+    for (std::size_t k = 0; k < records.size(); ++k) {
+      const FrameRecord& rec = records[k];
+      // A replaced frame's scan is not the frame's: no ground truth for it.
+      poses[k].valid = !rec.skipped && rec.step.has_pose && rec.scan == rec.id;
+      poses[k].segment = rec.step.segment;
+      poses[k].estimate = camera_pose(rec.step.T_world_sensor);
+      poses[k].ground_truth = seq->poses()[rec.id];
+    }
+    errors = trajectory_errors(poses, 10);
+    const TrajectoryErrors& e = *errors;
+    std::printf("ground truth: path %.1f m; end-point drift %.3f m = %.2f%% of the path, %.3f deg\n", e.path_length_m,
+                e.end_point_drift_m, e.end_point_drift_pct, e.end_point_rotation_deg);
+    if (e.segments.empty()) {
+      std::printf("KITTI segment errors: none (the path is shorter than 100 m)\n");
+    } else {
+      std::printf("KITTI segment errors: %.2f%% translation, %.3f deg/100 m rotation (", e.translation_pct,
+                  e.rotation_deg_per_100m);
+      for (std::size_t s = 0; s < e.segments.size(); ++s) {
+        std::printf("%s%.0f m: %.2f%% %.3f", s ? "; " : "", e.segments[s].length_m, e.segments[s].translation_pct,
+                    e.segments[s].rotation_deg_per_100m);
+      }
+      std::printf(")\n");
+    }
+    std::printf("pairs (i, i+10) from the chained poses: %zu, RTE mean %.3f median %.3f max %.3f m, RRE mean %.3f median %.3f max %.3f deg\n",
+                e.pairs, e.pair_rte_mean_m, e.pair_rte_median_m, e.pair_rte_max_m, e.pair_rre_mean_deg,
+                e.pair_rre_median_deg, e.pair_rre_max_deg);
+  }
+
+  if (args.has("json")) {
+    JsonWriter j;
+    j.begin_object();
+    j.field("first", first).field("last", last).field("prior", to_string(odometry_options.prior));
+    j.field("skip", skip).field("processed", processed).field("failed", failed_frames.size());
+    j.field("global_path", global_frames.size()).field("prior_path", prior_frames).field("segments", odometry.segments());
+    j.field("time_median_ms", percentile(ms, 0.5)).field("time_p95_ms", percentile(ms, 0.95));
+    j.field("cpu_median_ms", percentile(cpu_ms, 0.5)).field("cpu_p95_ms", percentile(cpu_ms, 0.95));
+    if (errors) {
+      j.key("errors").begin_object();
+      j.field("path_length_m", errors->path_length_m).field("end_point_drift_m", errors->end_point_drift_m);
+      j.field("end_point_drift_pct", errors->end_point_drift_pct).field("end_point_rotation_deg", errors->end_point_rotation_deg);
+      j.field("segment_translation_pct", errors->translation_pct).field("segment_rotation_deg_per_100m", errors->rotation_deg_per_100m);
+      j.field("pairs", errors->pairs).field("pair_rte_mean_m", errors->pair_rte_mean_m).field("pair_rte_median_m", errors->pair_rte_median_m);
+      j.field("pair_rre_mean_deg", errors->pair_rre_mean_deg).field("pair_rre_median_deg", errors->pair_rre_median_deg);
+      j.end_object();
+    }
+    j.key("frames").begin_array();
+    for (const FrameRecord& rec : records) {
+      j.begin_object().field("frame", rec.id).field("scan", rec.scan);
+      if (rec.skipped) {
+        j.field("status", "skipped").end_object();
+        continue;
+      }
+      const OdometryStep& s = rec.step;
+      j.field("has_pose", s.has_pose).field("segment", s.segment).field("segment_start", s.segment_start);
+      j.field("ms", s.ms).field("cpu_ms", rec.cpu_ms);
+      if (rec.step_rte_m >= 0) j.field("step_rte_m", rec.step_rte_m).field("step_rre_deg", rec.step_rre_deg);
+      if (s.registered) {
+        j.field("reference", s.reference).field("status", to_string(s.result.status)).field("message", s.result.message);
+        j.field("path", to_string(s.result.path)).field("guessed", s.guessed).field("prior_message", s.result.prior_message);
+        j.field("structure_ratio", s.result.structure_ratio).field("inlier_ratio", s.result.inlier_ratio);
+        // Predicted standard deviation of the translation from the information matrix.
+        const Information6d& info = s.result.information;
+        if (info.allFinite() && info.ldlt().isPositive() && info.determinant() > 0) {
+          j.field("predicted_translation_std_m", std::sqrt(info.inverse().bottomRightCorner<3, 3>().trace()));
+        }
+        j.key("stage_ms").begin_object();
+        for (const auto& st : s.result.stage_times) j.field(st.stage, st.ms);
+        j.end_object();
+      } else {
+        j.field("status", "first");
+      }
+      j.end_object();
+    }
+    j.end_array().end_object();
+    const std::string path = args.get("json", "");
+    std::FILE* f = std::fopen(path.c_str(), "w");
+    if (!f) throw io_error(path + ": cannot open for writing");
+    std::fprintf(f, "%s\n", j.str().c_str());
+    std::fclose(f);
+  }
+  return 0;  // failed frames are results, reported above
+}
+
+}  // namespace eadreg::cli
