@@ -37,7 +37,8 @@ using LearnedPipeline = Pipeline<SuperpointDetector<UniformWeights>, LearnedDesc
 /// the model's `descriptor_type` says ("fpfh" or "learned").
 class ModelPipeline {
  public:
-  ModelPipeline(std::shared_ptr<const Model> model, PipelineOptions options) : pipeline_(make(std::move(model), std::move(options))) {}
+  explicit ModelPipeline(std::shared_ptr<const Model> model, PipelineOptions options = presets::kitti())
+      : pipeline_(make(std::move(model), std::move(options))) {}
 
   bool learned() const { return pipeline_.index() == 1; }
   /// Throws invalid_argument for unusable options (Pipeline::check_options).
@@ -47,6 +48,19 @@ class ModelPipeline {
   template <class SourceCloud, class TargetCloud>
   RegistrationResult register_pair(const SourceCloud& source, const TargetCloud& target) const {
     return std::visit([&](const auto& p) { return p.register_pair(source, target); }, pipeline_);
+  }
+  template <class Cloud>
+  Frame describe_frame(const Cloud& cloud) const {
+    return std::visit([&](const auto& p) { return p.describe_frame(cloud); }, pipeline_);
+  }
+  void complete_frame(Frame& frame) const {
+    std::visit([&](const auto& p) { p.complete_frame(frame); }, pipeline_);
+  }
+  RegistrationResult register_frames(Frame& source, Frame& target) const {
+    return std::visit([&](const auto& p) { return p.register_frames(source, target); }, pipeline_);
+  }
+  RegistrationResult register_frames(Frame& source, Frame& target, const Transform& T_target_source_guess) const {
+    return std::visit([&](const auto& p) { return p.register_frames(source, target, T_target_source_guess); }, pipeline_);
   }
   CloudFeatures describe(const Points3f& raw, std::uint64_t seed) const {
     return std::visit([&](const auto& p) { return p.describe(raw, seed); }, pipeline_);

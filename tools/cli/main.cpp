@@ -20,6 +20,8 @@
 #include "common.hpp"
 #include "dump.hpp"
 #include "json.hpp"
+#include "odometry.hpp"
+#include "output_file.hpp"
 #include "progress.hpp"
 #include "view.hpp"
 
@@ -42,6 +44,10 @@ const char* kDumpUsage =
 const char* kViewUsage =
     "  eadreg view SRC TGT --out FILE.png|svg [--T F] [--gt F] [--weights F] [--correspondences N]\n"
     "              [--correct-within M] [pipeline options]   (T files: 12 or 16 numbers, row-major)\n";
+const char* kOdometryUsage =
+    "  eadreg odometry (--kitti ROOT --seq SS | --scans DIR) --out POSES.txt [--prior none|constant-velocity]\n"
+    "              [--first N] [--last M] [--skip K] [--replace FRAME:SCAN] [--max-gap N] [--json OUT]\n"
+    "              [--weights F] [pipeline options]   (docs/odometry.md)\n";
 const char* kPipelineUsage =
     "pipeline options: --preset kitti|paper --K n --fine-K n --steps S --clusters J --levels 1024,1024\n"
     "                  --radius R (FPFH, m; slow beyond 5) --only-coarse --no-gmm --no-ground-mask --ground-band M\n"
@@ -55,7 +61,7 @@ const char* kPipelineUsage =
     "model: --weights F, else $EADREG_MODEL, else the installed or source-tree models/eadreg.eadw\n";
 
 std::string usage() {
-  return std::string("usage:\n") + kRegisterUsage + kEvalUsage + kDumpUsage + kViewUsage + kPipelineUsage;
+  return std::string("usage:\n") + kRegisterUsage + kEvalUsage + kDumpUsage + kViewUsage + kOdometryUsage + kPipelineUsage;
 }
 
 /// `eadreg CMD --help`: the command's usage on stdout, exit 0.
@@ -156,37 +162,6 @@ double median(std::vector<double> v) {
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
-/// An output file opened before the work, so that a bad path fails at once;
-/// every write and the close are checked and report the OS's reason.
-class OutputFile {
- public:
-  explicit OutputFile(std::string path) : path_(std::move(path)) {
-    errno = 0;
-    file_ = std::fopen(path_.c_str(), "w");
-    if (file_ == nullptr) throw eadreg::io_error(path_ + ": cannot open for writing: " + eadreg::io::detail::os_reason());
-  }
-  OutputFile(const OutputFile&) = delete;
-  OutputFile& operator=(const OutputFile&) = delete;
-  ~OutputFile() {
-    if (file_ != nullptr) std::fclose(file_);
-  }
-  void write_and_close(const std::string& text) {
-    errno = 0;
-    const bool written = std::fwrite(text.data(), 1, text.size(), file_) == text.size();
-    const bool flushed = written && std::fflush(file_) == 0;
-    const std::string reason = eadreg::io::detail::os_reason();
-    errno = 0;
-    const bool closed = std::fclose(file_) == 0;
-    file_ = nullptr;
-    if (!written || !flushed) throw eadreg::io_error(path_ + ": write failed: " + reason);
-    if (!closed) throw eadreg::io_error(path_ + ": write failed on close: " + eadreg::io::detail::os_reason());
-  }
-
- private:
-  std::string path_;
-  std::FILE* file_ = nullptr;
-};
-
 /// One pair of `eval`: its result, or the error that stopped it.
 struct EvalOutcome {
   eadreg::RegistrationResult result;
@@ -202,8 +177,8 @@ int cmd_eval(const std::vector<std::string>& argv) {
   // Options first, then the output, then the model and the pair list.
   const auto limit = static_cast<std::size_t>(args.integer("limit", 0, 0, 1 << 30));
   const eadreg::PipelineOptions options = eadreg::cli::pipeline_options(args);
-  std::unique_ptr<OutputFile> json_out;
-  if (args.has("json")) json_out = std::make_unique<OutputFile>(args.get("json", ""));
+  std::unique_ptr<eadreg::cli::OutputFile> json_out;
+  if (args.has("json")) json_out = std::make_unique<eadreg::cli::OutputFile>(args.get("json", ""));
   const eadreg::ModelPipeline pipeline(eadreg::cli::load_model(eadreg::cli::resolve_model_path(args)), options);
   eadreg::cli::check_pipeline_options(pipeline);
   std::vector<eadreg::cli::PairJob> jobs = eadreg::cli::pair_jobs(args);
@@ -311,6 +286,7 @@ int main(int argc, char** argv) {
     if (command == "eval") return help ? print_usage(kEvalUsage, true) : cmd_eval(rest);
     if (command == "dump") return help ? print_usage(kDumpUsage, false) : eadreg::cli::cmd_dump(rest);
     if (command == "view") return help ? print_usage(kViewUsage, true) : eadreg::cli::cmd_view(rest);
+    if (command == "odometry") return help ? print_usage(kOdometryUsage, true) : eadreg::cli::cmd_odometry(rest);
     if (command == "-h" || command == "--help" || command == "help") {
       std::printf("%s", usage().c_str());
       finish_stdout();
