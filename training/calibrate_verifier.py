@@ -27,10 +27,14 @@ def main():
     a.add_argument('model')
     a.add_argument('evals', nargs='+')
     a.add_argument('--dry-run', action='store_true', help='print, do not write the model')
+    a.add_argument('--wrong-beyond-m', type=float, default=None,
+                   help='count answers more than this far off (RTE, m) as wrong too: a margin below the success '
+                        'threshold for near misses the calibration pairs do not show')
     args = a.parse_args()
     pairs = [p for path in args.evals for p in json.load(open(path))['per_pair'] if p.get('status') != 'error']
     values = np.array([[p[k] for k, _ in KEYS] for p in pairs])
-    right = np.array([bool(p['success']) for p in pairs])
+    right = np.array([bool(p['success']) and (args.wrong_beyond_m is None or p['rte_m'] <= args.wrong_beyond_m)
+                      for p in pairs])
     if right.all() or not right.any():
         raise SystemExit(f'need right and wrong answers to calibrate, found {right.sum()} right of {len(pairs)}')
     # Candidate thresholds: 0 and quantiles of the right answers' values.

@@ -47,6 +47,34 @@ if [ -d "$kitti/sequences/00" ]; then
   "$python" training/kitti_pairs.py "$kitti" --refined "$kitti/pairs/00_train.txt" --out "$kitti_pairs"
 fi
 
+# The superpoint verifier's thresholds (docs/result.md): paper-preset evals
+# of the simulated calibration set (seeds 2001-2004, never trained on) and,
+# with KITTI=1 and when there, KITTI 00_train (as the shipped learned model;
+# the FPFH one is calibrated on the simulated set alone); calibrate_verifier.py
+# with MARGIN writes them into MODEL.
+calibrate() {
+  local model=$1 margin=$2 with_kitti=$3 evals=() i=0
+  if [ ! -f "$work/sim_calib.done" ]; then
+    rm -rf "$work/sim_calib"
+    for spec in "2001 suburban hdl64e" "2002 urban vlp32c" "2003 rural vlp16" "2004 parking os1_128"; do
+      set -- $spec
+      "$sim" --seed $1 --style $2 --sensor $3 --frames 90 --gap 10 --out "$work/sim_calib" --sequence $(printf %02d $i) --quiet
+      i=$((i + 1))
+    done
+    touch "$work/sim_calib.done"
+  fi
+  for s in 00 01 02 03; do
+    "$cli" eval --kitti "$work/sim_calib" --seq $s --preset paper --weights "$model" --json "$work/calib_$s.json" >/dev/null
+    evals+=("$work/calib_$s.json")
+  done
+  if [ "$with_kitti" = 1 ] && [ -d "$kitti/sequences/00" ]; then
+    "$cli" eval --pairs "$kitti/pairs/00_train.txt" --scans "$kitti/sequences/00/velodyne" --preset paper \
+      --weights "$model" --json "$work/calib_kitti.json" >/dev/null
+    evals+=("$work/calib_kitti.json")
+  fi
+  "$python" training/calibrate_verifier.py "$model" "${evals[@]}" $margin
+}
+
 # BACKBONE=1: the learned backbone (docs/detector.md) in two phases, as
 # HRegNet trains it: (1) train_backbone.py on `eadreg dump --dense` pairs
 # (KITTI source frames < 46 and the simulated training sequences), (2) the
@@ -80,6 +108,7 @@ if [ "${BACKBONE:-0}" = 1 ]; then
   fi
   "$python" training/train.py --train "${learned_sets[@]}" --val "$work/learned_sim_val" --out "$work/eadreg-learned.eadw" \
     --backbone "$work/backbone.eadw" --augment-yaw 0 --epochs "$epochs" --batch 8 --threads "$(nproc)" --curves "$work/curves_learned.json"
+  calibrate "$work/eadreg-learned.eadw" "--wrong-beyond-m 1.5" 1
   echo "model: $work/eadreg-learned.eadw (copy it with its .golden.eadw to models/ to ship it)"
   exit 0
 fi
@@ -99,4 +128,5 @@ train_sets+=("$work/dump_sim_train")
 "$python" training/train.py --train "${train_sets[@]}" --val "$work/dump_sim_val" --out "$work/eadreg.eadw" \
   --epochs "$epochs" --lr-step 2 --batch 8 --threads "$(nproc)" --curves "$work/curves.json"
 "$python" training/plot_curves.py "$work/curves.json" "$work/learning_curves.png"
+calibrate "$work/eadreg.eadw" "" 0
 echo "model: $work/eadreg.eadw (copy it with its .golden.eadw to models/ to ship it)"
