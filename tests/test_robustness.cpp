@@ -470,7 +470,8 @@ TEST_CASE("robustness: scene too small for the pipeline (KITTI-like scans scaled
   INFO(eadreg::to_string(r.status) << ": " << r.message);
   CHECK(r.status == Status::degenerate);
   CHECK_THAT(r.message, Catch::Contains("the source spans too small a scene") && Catch::Contains("min_scene_std_m"));
-  CHECK(r.total_ms < 1000.0);  // refused before the detector and FPFH (11 s at this scale)
+  // Refused before the detector and FPFH (11 s at this scale): no stage ran.
+  CHECK(r.stage_times.empty());
   // Only the source small: the status names it; only the target: the target.
   CHECK_THAT(eadreg::align(pair.source.xyz, target, default_options()).message, Catch::StartsWith("the target spans"));
   // The threshold is an option: disabled, the pair is processed again.

@@ -165,10 +165,16 @@ struct has_compute_levels<T, std::void_t<decltype(std::declval<const T&>().compu
 /// (one voxel), are left to the voxel-count check.
 inline std::string scene_too_small(const Points3f& cloud, const PipelineOptions& options) {
   if (options.min_scene_std_m <= 0.0 || cloud.cols() < static_cast<Eigen::Index>(options.min_points)) return "";
-  const Points3d points = cloud.cast<double>();
-  const Eigen::Vector3d mean = points.rowwise().mean();
-  const Points3d centred = points.colwise() - mean;
-  const Eigen::Matrix3d covariance = centred * centred.transpose() / static_cast<double>(points.cols());
+  // Two streaming passes: a whole-cloud matrix product with copies took ~30 ms per KITTI scan.
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (Eigen::Index i = 0; i < cloud.cols(); ++i) sum += cloud.col(i).cast<double>();
+  const Eigen::Vector3d mean = sum / static_cast<double>(cloud.cols());
+  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+  for (Eigen::Index i = 0; i < cloud.cols(); ++i) {
+    const Eigen::Vector3d d = cloud.col(i).cast<double>() - mean;
+    scatter.noalias() += d * d.transpose();
+  }
+  const Eigen::Matrix3d covariance = scatter / static_cast<double>(cloud.cols());
   const Eigen::Vector3d variances = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(covariance, Eigen::EigenvaluesOnly)
                                         .eigenvalues()
                                         .cwiseMax(0.0);  // ascending
@@ -239,11 +245,13 @@ void describe_levels_classical(CloudFeatures& f, const Detector& detector, const
 }
 
 /// Superpoints and descriptors of a preprocessed cloud; nothing when it has
-/// too few points or is degenerate.
+/// too few points, is degenerate or spans too small a scene.
 template <class Detector, class Descriptor>
 void describe_levels(CloudFeatures& f, const Detector& detector, const Descriptor& descriptor,
                      const PipelineOptions& options) {
-  if (f.voxels < static_cast<Eigen::Index>(options.min_points) || f.degeneracy.degenerate) return;
+  if (f.voxels < static_cast<Eigen::Index>(options.min_points) || f.degeneracy.degenerate || !f.scene_too_small.empty()) {
+    return;
+  }
   if constexpr (detail::has_detect_and_describe<Descriptor>::value) {
     // A learned backbone detects its superpoints from its own σ (features/learned_backbone.hpp).
     DetectedLevels d = descriptor.detect_and_describe(f.dense, *f.dense_tree, detector.sizes);
