@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
@@ -343,7 +344,11 @@ inline Points3f estimate_normals_at(const KdTree3f& tree, const Points3f& querie
   if (!options.viewpoint.allFinite()) throw invalid_argument("estimate_normals_at: viewpoint is not finite");
   if (threads < 1) throw invalid_argument("estimate_normals_at: threads must be >= 1, found " + std::to_string(threads));
   Points3f normals(3, queries.cols());
-  const detail::SpatialHash hash(tree.points(), options.neighbourhood.radius);
+  // With a cap, the k-d tree's k nearest (then the radius test) are cheaper
+  // than every point of a wide radius (the same set); without one, the hash.
+  const bool capped = options.neighbourhood.max_neighbours > 0;
+  std::unique_ptr<detail::SpatialHash> hash;
+  if (!capped) hash = std::make_unique<detail::SpatialHash>(tree.points(), options.neighbourhood.radius);
 #ifdef _OPENMP
 #pragma omp parallel num_threads(threads)
 #endif
@@ -355,7 +360,8 @@ inline Points3f estimate_normals_at(const KdTree3f& tree, const Points3f& querie
 #endif
     for (Eigen::Index i = 0; i < queries.cols(); ++i) {
       const Eigen::Vector3f q = queries.col(i);
-      const std::size_t n = hash.gather(q, options.neighbourhood, idx, d2);
+      const std::size_t n = capped ? detail::gather_neighbourhood(tree, q, options.neighbourhood, idx, d2)
+                                   : hash->gather(q, options.neighbourhood, idx, d2);
       normals.col(i) = local_shape(tree.points(), idx.data(), n, q, options.viewpoint).normal;
     }
   }

@@ -24,6 +24,10 @@ struct PointToPlaneIcpOptions {
   double huber_delta = 0.05;                 ///< metres; robust kernel on the plane residual
   double convergence_rotation = 1e-5;        ///< radians per iteration
   double convergence_translation = 1e-4;     ///< metres per iteration
+  /// Source points the iterations use (an even stride through the cloud; 0:
+  /// all). The last iteration uses every point, so the ratios, the
+  /// degeneracy test and the information describe the whole cloud.
+  int max_source_points = 4096;
   /// Smallest eigenvalue of the normalised 6x6 information matrix below which
   /// the problem is called degenerate (a plane, a tunnel).
   double degeneracy_eigenvalue = 1e-3;
@@ -84,7 +88,14 @@ class PointToPlaneIcp {
                                          : 1.0;
     double gate = options.max_correspondence_distance;
     Eigen::Matrix<double, 6, 6> H;
+    const Eigen::Index n_source = source_d.cols();
+    const Eigen::Index subset_stride =
+        options.max_source_points > 0 ? std::max<Eigen::Index>(1, n_source / options.max_source_points) : 1;
+    bool last = false;
     for (int it = 0; it < iterations; ++it) {
+      last = last || it == iterations - 1 || subset_stride == 1;
+      const Eigen::Index stride = last ? 1 : subset_stride;
+      Eigen::Index visited = 0;
       H.setZero();
       Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
       const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
@@ -92,7 +103,8 @@ class PointToPlaneIcp {
       int count = 0, structure = 0;
       double squared_sum = 0.0, weighted_squared_sum = 0.0;
       const float gate2 = static_cast<float>(gate * gate);
-      for (Eigen::Index i = 0; i < source_d.cols(); ++i) {
+      for (Eigen::Index i = 0; i < n_source; i += stride) {
+        ++visited;
         const Eigen::Vector3d p = R * source_d.col(i) + t;
         const auto [j, d2] = target_tree.nearest(p.cast<float>());
         if (d2 > gate2) continue;
@@ -113,8 +125,8 @@ class PointToPlaneIcp {
       }
       result.iterations = it + 1;
       result.correspondences = count;
-      result.inlier_ratio = static_cast<double>(count) / static_cast<double>(source_d.cols());
-      result.structure_ratio = static_cast<double>(structure) / static_cast<double>(source_d.cols());
+      result.inlier_ratio = static_cast<double>(count) / static_cast<double>(visited);
+      result.structure_ratio = static_cast<double>(structure) / static_cast<double>(visited);
       result.rmse = count > 0 ? std::sqrt(squared_sum / count) : 0.0;
       if (count < 6) {
         result.degenerate = true;
@@ -146,7 +158,10 @@ class PointToPlaneIcp {
       step.topRightCorner<3, 1>() = delta.tail<3>();
       T = step * T;
       gate = std::max(options.final_correspondence_distance, gate * shrink);
-      if (angle < options.convergence_rotation && delta.tail<3>().norm() < options.convergence_translation) break;
+      const bool converged = angle < options.convergence_rotation && delta.tail<3>().norm() < options.convergence_translation;
+      if (converged && last) break;
+      // Converged on the subset: one more iteration on every point.
+      if (converged) last = true;
     }
     result.T_target_source = T;
     return result;
