@@ -58,7 +58,7 @@ struct Frame {
   /// when it is farther than PipelineOptions::recentre_beyond_m from the
   /// origin (UTM coordinates), else zero (sensor-frame scans are not shifted).
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
-  bool levels_ready = false;   ///< superpoints and descriptors computed (or not needed: too few points, degenerate)
+  bool levels_ready = false;   ///< superpoints and descriptors computed (or not needed: too few points, degenerate, scene too small)
   bool normals_ready = false;  ///< refinement_normals and weak_direction computed
   /// What it was described with; register_frames rejects a frame described
   /// by a pipeline with another seed or other levels.

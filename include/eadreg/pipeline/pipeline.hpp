@@ -245,13 +245,11 @@ void describe_levels_classical(CloudFeatures& f, const Detector& detector, const
 }
 
 /// Superpoints and descriptors of a preprocessed cloud; nothing when it has
-/// too few points, is degenerate or spans too small a scene.
+/// too few points or is degenerate.
 template <class Detector, class Descriptor>
 void describe_levels(CloudFeatures& f, const Detector& detector, const Descriptor& descriptor,
                      const PipelineOptions& options) {
-  if (f.voxels < static_cast<Eigen::Index>(options.min_points) || f.degeneracy.degenerate || !f.scene_too_small.empty()) {
-    return;
-  }
+  if (f.voxels < static_cast<Eigen::Index>(options.min_points) || f.degeneracy.degenerate) return;
   if constexpr (detail::has_detect_and_describe<Descriptor>::value) {
     // A learned backbone detects its superpoints from its own σ (features/learned_backbone.hpp).
     DetectedLevels d = descriptor.detect_and_describe(f.dense, *f.dense_tree, detector.sizes);
@@ -420,6 +418,11 @@ class Pipeline {
 
   void ensure_levels(Frame& f) const {
     if (f.levels_ready) return;
+    // A scene too small is refused before the detector (register_local).
+    if (!f.features.scene_too_small.empty()) {
+      f.levels_ready = true;
+      return;
+    }
     const auto start = std::chrono::steady_clock::now();
     describe_levels(f.features, detector, descriptor, options);
     f.levels_ready = true;
