@@ -1,5 +1,7 @@
 // Dense point-to-plane refinement (solver/point_to_plane_icp.hpp) and the
 // support measures of an answer (solver/support.hpp).
+#include <cmath>
+
 #include <catch2/catch.hpp>
 
 #include "eadreg/features/normals.hpp"
@@ -82,6 +84,33 @@ Points3f street() {
 }
 
 }  // namespace
+
+TEST_CASE("PointToPlaneIcp: iterating on a subset of the source ends on every point", "[icp]") {
+  Eigen::Index walls = 0;
+  const Points3f target = ground_and_walls(&walls);
+  const KdTree3f tree(target);
+  const Points3f normals = estimate_normals(tree, NormalOptions{Neighbourhood{1.2f, 16}, Eigen::Vector3f(0, 0, 2)});
+  // The source: the target with 1 cm of deterministic noise, so that the
+  // residual variance (and with it the information) is well defined.
+  Points3f source = target;
+  for (Eigen::Index i = 0; i < source.cols(); ++i) {
+    source.col(i) += 0.01f * Eigen::Vector3f(std::sin(1.7f * i), std::cos(2.3f * i), std::sin(0.9f * i + 1.0f));
+  }
+  Transform T_start = Transform::Identity();
+  T_start.topRightCorner<3, 1>() = Eigen::Vector3d(0.2, -0.1, 0.05);
+  PointToPlaneIcpOptions all_points, subset;
+  all_points.max_source_points = 0;
+  subset.max_source_points = 500;  // every 16th point
+  const PointToPlaneIcpResult full = PointToPlaneIcp(all_points).refine(source, tree, normals, T_start);
+  const PointToPlaneIcpResult sub = PointToPlaneIcp(subset).refine(source, tree, normals, T_start);
+  CHECK(sub.T_target_source.topRightCorner<3, 1>().norm() < 0.02);
+  // The last iteration saw the whole cloud: its counts and its information
+  // are the full run's, not 1/16 of them.
+  CHECK(sub.correspondences > 0.95 * static_cast<double>(source.cols()));
+  CHECK(sub.inlier_ratio == Approx(full.inlier_ratio).margin(0.01));
+  CHECK(sub.structure_ratio == Approx(full.structure_ratio).margin(0.01));
+  CHECK(sub.information.trace() == Approx(full.information.trace()).epsilon(0.1));
+}
 
 TEST_CASE("weak_direction_support: a shift along a straight street keeps its walls but not its kerb boxes", "[icp]") {
   const Points3f target = street();
