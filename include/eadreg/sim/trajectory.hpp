@@ -149,14 +149,7 @@ class Trajectory {
     const double pitch = -std::atan(grade) + 0.3 * deg * std::sin(wob_w_[2] * t + wob_phi_[2]);
     const double roll = 0.3 * deg * std::sin(wob_w_[3] * t + wob_phi_[3]);
     const double z = scene_->smooth_ground(x, y) + mount_height_ + 0.01 * std::sin(wob_w_[4] * t + wob_phi_[4]);
-    const Eigen::Matrix3d R = (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) *
-                               Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()) *
-                               Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitX()))
-                                  .toRotationMatrix();
-    Transform T = Transform::Identity();
-    T.topLeftCorner<3, 3>() = R;
-    T.topRightCorner<3, 1>() = Eigen::Vector3d(x, y, z);
-    return T;
+    return pose(x, y, z, yaw, pitch, roll);
   }
 
  private:
@@ -168,6 +161,18 @@ class Trajectory {
   };
 
   explicit Trajectory(const Scene& scene) : scene_(&scene), mount_height_(1.4) {}
+
+  /// Sensor pose at (x, y, z) with yaw about z, then pitch about y, then roll about x.
+  static Transform pose(double x, double y, double z, double yaw, double pitch, double roll) {
+    const Eigen::Matrix3d R = (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) *
+                               Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()) *
+                               Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitX()))
+                                  .toRotationMatrix();
+    Transform T = Transform::Identity();
+    T.topLeftCorner<3, 3>() = R;
+    T.topRightCorner<3, 1>() = Eigen::Vector3d(x, y, z);
+    return T;
+  }
 
   double swing(int a, double t) const {
     return hand_.amp[a][0] * std::sin(hand_.w[a][0] * t + hand_.phi[a][0]) +
@@ -224,14 +229,7 @@ class Trajectory {
     const double pitch = h.pitch0 + swing(1, t) + gait * 0.01 * std::sin(h.step_w * t);
     const double roll = swing(2, t) + gait * 0.015 * std::sin(0.5 * h.step_w * t);
     const double z = scene_->smooth_ground(x, y) + mount_height_ + gait * 0.025 * std::sin(h.step_w * t + 1.0);
-    const Eigen::Matrix3d R = (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) *
-                               Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()) *
-                               Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitX()))
-                                  .toRotationMatrix();
-    Transform T = Transform::Identity();
-    T.topLeftCorner<3, 3>() = R;
-    T.topRightCorner<3, 1>() = Eigen::Vector3d(x, y, z);
-    return T;
+    return pose(x, y, z, yaw, pitch, roll);
   }
 
   const Scene* scene_;
