@@ -9,7 +9,7 @@ foreach(source ${EADREG_BENCH_SOURCES})
   target_compile_options(${name} PRIVATE ${EADREG_WARNINGS} ${EADREG_PROGRAM_FLAGS})
   # Threads come from each call's thread count, never from inside Eigen.
   target_compile_definitions(${name} PRIVATE EADREG_BENCH_MODEL="${PROJECT_SOURCE_DIR}/models/eadreg.eadw"
-                                             EADREG_BENCH_LEARNED_MODEL="${PROJECT_SOURCE_DIR}/models/eadreg-learned.eadw"
+                                             EADREG_BENCH_FPFH_MODEL="${PROJECT_SOURCE_DIR}/models/eadreg-fpfh.eadw"
                                              EIGEN_DONT_PARALLELIZE)
   if(OpenMP_CXX_FOUND)
     target_link_libraries(${name} PRIVATE OpenMP::OpenMP_CXX)

@@ -285,7 +285,7 @@ BENCHMARK(BM_BackboneForward)->Arg(16)->Arg(32)->Arg(64)->Unit(benchmark::kMilli
 // pipeline's, built in preprocessing). The shipped learned model when present.
 void BM_LearnedDescribe(benchmark::State& state) {
   eadreg::LearnedDescriptor policy;
-  const std::string shipped = EADREG_BENCH_LEARNED_MODEL;
+  const std::string shipped = EADREG_BENCH_MODEL;
   policy.bind(state.range(0) == 0 && std::ifstream(shipped).good() ? eadreg::WeightsFile::load(shipped)
                                                                    : backbone_weights(state.range(0) ? static_cast<int>(state.range(0)) : 32));
   const std::vector<std::size_t> sizes{1024, 512, 1024};

@@ -25,7 +25,8 @@ const FineScene& fine_scene() {
     config.style = eadreg::sim::SceneStyle::suburban;
     const eadreg::sim::ScanPair pair = eadreg::sim::make_pair(config, 5, 10);
     FineScene s;
-    s.model = eadreg::Model::load(std::string(EADREG_SOURCE_DIR) + "/models/eadreg.eadw");
+    // The FPFH baseline model: Pipeline<> computes FPFH descriptors.
+    s.model = eadreg::Model::load(std::string(EADREG_SOURCE_DIR) + "/models/eadreg-fpfh.eadw");
     const eadreg::Pipeline<> pipeline(s.model, eadreg::presets::paper());
     s.source = pipeline.describe(pair.source.xyz.cast<float>(), 0);
     s.target = pipeline.describe(pair.target.xyz.cast<float>(), 0);

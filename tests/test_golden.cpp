@@ -4,7 +4,7 @@
 // feature tensors, networks and solver. Agreement: <= 1e-5 relative.
 //
 // The golden file is $EADREG_GOLDEN (the training smoke test sets it) or the
-// shipped models/eadreg.golden.eadw; the model is the same path without
+// shipped models/eadreg-fpfh.golden.eadw (the FPFH model); the model is the same path without
 // ".golden". A missing file fails the test: the shipped one is part of the
 // repository.
 #include <catch2/catch.hpp>
@@ -27,7 +27,7 @@ namespace {
 
 std::string golden_path() {
   if (const char* env = std::getenv("EADREG_GOLDEN")) return env;
-  return std::string(EADREG_SOURCE_DIR) + "/models/eadreg.golden.eadw";
+  return std::string(EADREG_SOURCE_DIR) + "/models/eadreg-fpfh.golden.eadw";
 }
 
 /// Largest |a - b| relative to the largest |b| (or 1 for tiny tensors).
@@ -224,12 +224,12 @@ TEST_CASE("golden vectors from training replay through the C++ stages", "[golden
 
 namespace {
 /// Golden vectors of a model with the learned backbone: $EADREG_GOLDEN when
-/// it holds backbone vectors, else the shipped models/eadreg-learned.golden.eadw.
+/// it holds backbone vectors, else the shipped models/eadreg.golden.eadw.
 std::string learned_golden_path() {
   if (const char* env = std::getenv("EADREG_GOLDEN")) {
     if (std::ifstream(env).good() && eadreg::WeightsFile::load(env).has_tensor("backbone_golden.dense")) return env;
   }
-  return std::string(EADREG_SOURCE_DIR) + "/models/eadreg-learned.golden.eadw";
+  return std::string(EADREG_SOURCE_DIR) + "/models/eadreg.golden.eadw";
 }
 
 eadreg::NeighbourTable table_from(const Eigen::MatrixXf& rows_by_candidate) {  // python (M, k) as floats

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Reproduces the shipped model (models/eadreg.eadw) from scratch:
-#   bash training/reproduce.sh [WORK]      (default WORK=build/training)
-#   BACKBONE=1 bash training/reproduce.sh [WORK]   the learned backbone and its model instead
+# Reproduces the shipped models from scratch:
+#   bash training/reproduce.sh [WORK]          models/eadreg.eadw, the learned backbone (default WORK=build/training)
+#   FPFH=1 bash training/reproduce.sh [WORK]   models/eadreg-fpfh.eadw, the FPFH baseline
 # 1. builds the eadreg tools, 2. simulates training and validation
 # sequences, 3. dumps the KITTI training split (frames 0-55, gaps 5-15) and
 # the simulated pairs with `eadreg dump`, 4. trains with training/train.py
@@ -75,13 +75,13 @@ calibrate() {
   "$python" training/calibrate_verifier.py "$model" "${evals[@]}" $margin
 }
 
-# BACKBONE=1: the learned backbone (docs/detector.md) in two phases, as
+# The default: the learned backbone (docs/detector.md) in two phases, as
 # HRegNet trains it: (1) train_backbone.py on `eadreg dump --dense` pairs
 # (KITTI source frames < 46 and the simulated training sequences), (2) the
 # usual superpoint dumps made with that backbone, F_c/F_f trained on them
 # without train.py's rotations (learned descriptors are not rotation
-# invariant; the dump rotates the source instead). Writes eadreg-learned.eadw.
-if [ "${BACKBONE:-0}" = 1 ]; then
+# invariant; the dump rotates the source instead). Writes eadreg.eadw.
+if [ "${FPFH:-0}" != 1 ]; then
   bb_minutes="${BACKBONE_MINUTES:-20}"
   if [ ! -f "$work/dense.done" ]; then
     rm -rf "$work/dense_"*
@@ -106,10 +106,10 @@ if [ "${BACKBONE:-0}" = 1 ]; then
     "$cli" dump --pairs "$work/kitti_train_pairs_src46.txt" --scans "$kitti/sequences/00/velodyne" --out "$work/learned_kitti" --name kitti "${learned[@]}"
     learned_sets+=("$work/learned_kitti")
   fi
-  "$python" training/train.py --train "${learned_sets[@]}" --val "$work/learned_sim_val" --out "$work/eadreg-learned.eadw" \
+  "$python" training/train.py --train "${learned_sets[@]}" --val "$work/learned_sim_val" --out "$work/eadreg.eadw" \
     --backbone "$work/backbone.eadw" --augment-yaw 0 --epochs "$epochs" --batch 8 --threads "$(nproc)" --curves "$work/curves_learned.json"
-  calibrate "$work/eadreg-learned.eadw" "--wrong-beyond-m 1.5" 1
-  echo "model: $work/eadreg-learned.eadw (copy it with its .golden.eadw to models/ to ship it)"
+  calibrate "$work/eadreg.eadw" "--wrong-beyond-m 1.5" 1
+  echo "model: $work/eadreg.eadw (copy it with its .golden.eadw to models/ to ship it)"
   exit 0
 fi
 
@@ -125,8 +125,8 @@ if [ ! -f "$work/dump.done" ]; then
 fi
 [ -d "$work/dump_kitti" ] && train_sets+=("$work/dump_kitti")
 train_sets+=("$work/dump_sim_train")
-"$python" training/train.py --train "${train_sets[@]}" --val "$work/dump_sim_val" --out "$work/eadreg.eadw" \
+"$python" training/train.py --train "${train_sets[@]}" --val "$work/dump_sim_val" --out "$work/eadreg-fpfh.eadw" \
   --epochs "$epochs" --lr-step 2 --batch 8 --threads "$(nproc)" --curves "$work/curves.json"
 "$python" training/plot_curves.py "$work/curves.json" "$work/learning_curves.png"
-calibrate "$work/eadreg.eadw" "" 0
-echo "model: $work/eadreg.eadw (copy it with its .golden.eadw to models/ to ship it)"
+calibrate "$work/eadreg-fpfh.eadw" "" 0
+echo "model: $work/eadreg-fpfh.eadw (copy it with its .golden.eadw to models/ to ship it)"

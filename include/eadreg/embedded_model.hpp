@@ -1,6 +1,6 @@
 #pragma once
 // Opt-in: the shipped model compiled into the program, so that align() works
-// with no file on disk (it adds ~100 KB to the binary and to compile time of
+// with no file on disk (it adds ~130 KB to the binary and to compile time of
 // the including file only).
 //
 //   #include <eadreg/eadreg.hpp>

@@ -199,7 +199,7 @@ def test_api(args):
     assert np.array_equal(source, raw), "read_points differs from the raw .bin"
 
     model = eadreg.embedded_model()
-    assert len(model.levels) >= 2 and model.descriptor_type == "fpfh" and model.coarse_k > 0
+    assert len(model.levels) >= 2 and model.descriptor_type == "learned" and model.coarse_k > 0
     assert eadreg.Model.load(args.model).levels
 
     # The default model is the embedded one.
