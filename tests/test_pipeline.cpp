@@ -117,7 +117,7 @@ TEST_CASE("pipeline input checks", "[pipeline]") {
   rejected([](eadreg::PipelineOptions& o) { o.coarse_cliques = 0; }, "coarse_cliques");
   rejected([](eadreg::PipelineOptions& o) { o.coarse_support_gate_m = 0.0; }, "coarse_support_gate_m");
   rejected([](eadreg::PipelineOptions& o) { o.retry_coarse_k = -1; }, "retry_coarse_k");
-  rejected([](eadreg::PipelineOptions& o) { o.support_gate_m = 0.0; }, "support_gate_m");
+  rejected([](eadreg::PipelineOptions& o) { o.dense_check.support_gate_m = 0.0; }, "support_gate_m");
   // A model trained on other descriptors cannot drive this pipeline.
   CHECK_THROWS_WITH(eadreg::Pipeline<>(eadreg::Model::from_weights(eadreg_test::fixture_weights(16))),
                     Catch::Contains("16-d"));

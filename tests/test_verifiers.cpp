@@ -1,11 +1,14 @@
-// SuperpointVerifier (the final check without dense refinement) on a
-// synthetic yard: ground, two finite walls and a box. The right answer
-// passes; an answer that only lays ground on ground, one off the surfaces,
-// and one the fine network does not trust are rejected with their reason.
+// The two final checks on a synthetic yard (ground, two finite walls and a
+// box): SuperpointVerifier (without the dense refinement) and DenseVerifier
+// (after it). The right answer passes; an answer that only lays ground on
+// ground, one off the surfaces, one the fine network does not trust and an
+// unconstrained refinement are rejected with their reason.
 #include <catch2/catch.hpp>
 
 #include <random>
 
+#include <eadreg/features/normals.hpp>
+#include <eadreg/solver/dense_verifier.hpp>
 #include <eadreg/solver/superpoint_verifier.hpp>
 
 namespace {
@@ -76,4 +79,46 @@ TEST_CASE("superpoint verifier: wrong answers and distrusted ones are rejected",
   eadreg::SuperpointVerifier bad;
   bad.options.gate_m = 0.0;
   CHECK_THROWS_AS(bad.check(sp, eadreg::Transform::Identity(), tree, sp, 0.9), eadreg::invalid_argument);
+}
+
+TEST_CASE("dense verifier: the refined right answer passes, each failed check names itself", "[verifier]") {
+  const eadreg::Points3f dense = yard();
+  const eadreg::KdTree3f tree(dense);
+  const eadreg::Points3f normals = eadreg::estimate_normals(tree, {eadreg::Neighbourhood{1.0f, 16}});
+  const Eigen::Vector2d weak = eadreg::least_constrained_direction(normals);
+  const eadreg::PointToPlaneIcpResult right = eadreg::PointToPlaneIcp{}.refine(dense, tree, normals, shifted(0.2, -0.1, 0.05));
+  REQUIRE_FALSE(right.degenerate);
+  const eadreg::DenseVerifier verifier;
+  const eadreg::DenseCheck passed = verifier.check(right, dense, tree, normals, weak);
+  INFO(passed.message);
+  CHECK(passed.ok());
+  CHECK(passed.weak_direction_support > 0.9);
+  CHECK(passed.symmetry_margin >= verifier.options.symmetry.min_support_margin);
+
+  // The same refinement with one measure below its threshold at a time.
+  eadreg::PointToPlaneIcpResult unconstrained = right;
+  unconstrained.degenerate = true;
+  const eadreg::DenseCheck free_direction = verifier.check(unconstrained, dense, tree, normals, weak);
+  CHECK(free_direction.verdict == eadreg::DenseVerdict::unconstrained);
+  CHECK(free_direction.message.find("unconstrained") != std::string::npos);
+  eadreg::PointToPlaneIcpResult few = right;
+  few.inlier_ratio = 0.05;
+  const eadreg::DenseCheck no_overlap = verifier.check(few, dense, tree, normals, weak);
+  CHECK(no_overlap.verdict == eadreg::DenseVerdict::low_support);
+  CHECK(no_overlap.message.find("found a target surface") != std::string::npos);
+  eadreg::PointToPlaneIcpResult ground_only = right;
+  ground_only.structure_ratio = 0.01;
+  CHECK(verifier.check(ground_only, dense, tree, normals, weak).message.find("off the ground") != std::string::npos);
+  // Lifted 6 m off every surface: nothing faces the weak direction any more
+  // (the ratios are left as the refinement gave them, to reach this check).
+  eadreg::PointToPlaneIcpResult lifted = right;
+  lifted.T_target_source = shifted(0.0, 0.0, 6.0);
+  const eadreg::DenseCheck off = verifier.check(lifted, dense, tree, normals, weak);
+  CHECK(off.verdict == eadreg::DenseVerdict::low_support);
+  CHECK(off.weak_direction_support < 0.01);
+  CHECK(off.message.find("least constrained") != std::string::npos);
+
+  eadreg::DenseVerifier bad;
+  bad.options.support_gate_m = 0.0;
+  CHECK_THROWS_AS(bad.check(right, dense, tree, normals, weak), eadreg::invalid_argument);
 }

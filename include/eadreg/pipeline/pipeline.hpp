@@ -38,7 +38,7 @@
 #include "eadreg/search/kdtree.hpp"
 #include "eadreg/solver/point_to_plane_icp.hpp"
 #include "eadreg/solver/superpoint_verifier.hpp"
-#include "eadreg/solver/symmetry_check.hpp"
+#include "eadreg/solver/dense_verifier.hpp"
 #include "eadreg/solver/support.hpp"
 #include "eadreg/solver/weighted_kabsch.hpp"
 
@@ -70,20 +70,9 @@ struct PipelineOptions {
   std::uint64_t seed = 0;    ///< subsets and the DDIM noise
   int threads = 1;           ///< > 1 with OpenMP: the two clouds, and the refinement normals, in parallel; same result
   std::size_t min_points = 100;       ///< distinct points after the voxel grid, per cloud
-  /// Support the dense refinement must find, else the answer is low_confidence.
-  /// Ground points lie on a plane at any horizontal offset, so wrong answers
-  /// keep their ground: on simulated OS1-128 parking they reach inlier ratios
-  /// of 0.20-0.24, above right VLP-16 answers (0.17-0.29). The structure ratio
-  /// (inliers on walls, poles, cars) separates them: wrong or metre-off
-  /// answers <= 0.055 on every simulated sensor, right ones >= 0.068, KITTI >= 0.33.
-  double min_inlier_ratio = 0.1;
-  double min_structure_ratio = 0.06;
-  /// Of weak_direction_support() (solver/support.hpp) within
-  /// support_gate_m. On a second simulated VLP-32C street, answers 1.3-9 m
-  /// off along the street kept structure ratios of 0.12-0.39 and measured
-  /// <= 0.12 here; right answers measure >= 0.19 on every sensor, >= 0.46 on KITTI.
-  double min_weak_direction_support = 0.15;
-  double support_gate_m = 0.3;
+  /// The final check after the dense refinement (solver/dense_verifier.hpp;
+  /// its thresholds: docs/result.md).
+  DenseVerifierOptions dense_check{};
   /// Correspondences agreeing with a coarse answer. 4, the fewest a clique
   /// may have: the final check decides, and rejected every wrong answer that
   /// 4 or 5 let through on the simulated validation set (OS1-128 parking
@@ -119,10 +108,6 @@ struct PipelineOptions {
   /// (>= 11.6 m); scenes of <= 3.6 m gave wrong answers that passed every
   /// final check (docs/robustness.md). 0 disables.
   double min_scene_std_m = 6.0;
-  /// Last of the dense refinement's checks: the answer must be better
-  /// supported than its 90/180-degree turns (solver/symmetry_check.hpp), else
-  /// Status::ambiguous (docs/result.md).
-  SymmetryCheckOptions symmetry_check{};
 };
 
 // LevelFeatures, CloudFeatures and Frame: pipeline/frame.hpp.
@@ -753,54 +738,25 @@ class Pipeline {
       dense_ms += detail::elapsed_ms(t);
       return;
     }
-    // Dense refinement on the preprocessed clouds (default preset only).
-    t = clock::now();
-    {
-      const Points3f& target_normals = tgt.refinement_normals;
-      const PointToPlaneIcpResult icp = dense_refiner.refine(src.dense, *tgt.dense_tree, target_normals, r.T_target_source);
-      dense_ms += detail::elapsed_ms(t);
-      r.T_target_source = icp.T_target_source;
-      r.information = icp.information;
-      r.inlier_ratio = icp.inlier_ratio;
-      r.structure_ratio = icp.structure_ratio;
-      r.weak_direction_support = weak_direction_support(src.dense, icp.T_target_source, tgt.dense, target_normals,
-                                                        tgt.weak_direction, options.support_gate_m);
-      if (icp.degenerate) {
-        r.status = Status::degenerate;
-        r.message = "the dense refinement is unconstrained in some direction (smallest information eigenvalue " +
-                    std::to_string(icp.min_information_eigenvalue) + ")";
-        return;
-      }
-      if (icp.inlier_ratio < options.min_inlier_ratio) {
-        r.status = Status::low_confidence;
-        r.message = "only " + std::to_string(icp.inlier_ratio * 100.0) + "% of the source points found a target surface";
-        return;
-      }
-      if (icp.structure_ratio < options.min_structure_ratio) {
-        r.status = Status::low_confidence;
-        r.message = "only " + std::to_string(icp.structure_ratio * 100.0) +
-                    "% of the source points found a target surface off the ground";
-        return;
-      }
-      if (r.weak_direction_support < options.min_weak_direction_support) {
-        r.status = Status::low_confidence;
-        r.message = "only " + std::to_string(r.weak_direction_support * 100.0) +
-                    "% support along the least constrained horizontal direction (a straight street?)";
-        return;
-      }
-      t = clock::now();
-      const SymmetryCheckResult symmetry = SymmetryCheck{options.symmetry_check}.check(
-          src.dense, r.T_target_source, *tgt.dense_tree, tgt.refinement_normals);
-      dense_ms += detail::elapsed_ms(t);
-      r.symmetry_margin = symmetry.margin;
-      if (!symmetry.ok) {
-        r.status = Status::ambiguous;
-        r.message = symmetry.message;
-        return;
-      }
+    // Dense refinement on the preprocessed clouds (default preset only), then its verifier.
+    const PointToPlaneIcpResult icp =
+        dense_refiner.refine(src.dense, *tgt.dense_tree, tgt.refinement_normals, r.T_target_source);
+    const DenseCheck check = DenseVerifier{options.dense_check}.check(icp, src.dense, *tgt.dense_tree,
+                                                                      tgt.refinement_normals, tgt.weak_direction);
+    dense_ms += detail::elapsed_ms(t);
+    r.T_target_source = icp.T_target_source;
+    r.information = icp.information;
+    r.inlier_ratio = icp.inlier_ratio;
+    r.structure_ratio = icp.structure_ratio;
+    r.weak_direction_support = check.weak_direction_support;
+    r.symmetry_margin = check.symmetry_margin;
+    r.message = check.message;
+    switch (check.verdict) {
+      case DenseVerdict::ok: r.status = Status::ok; break;
+      case DenseVerdict::unconstrained: r.status = Status::degenerate; break;
+      case DenseVerdict::low_support: r.status = Status::low_confidence; break;
+      case DenseVerdict::ambiguous: r.status = Status::ambiguous; break;
     }
-    r.status = Status::ok;
-    r.message.clear();
   }
 
   /// Orders coarse answers by the product of answer_support()'s two
@@ -869,7 +825,7 @@ class Pipeline {
     if (options.coarse_hypotheses < 1) throw invalid_argument("Pipeline: coarse_hypotheses must be >= 1");
     if (!(options.coarse_support_gate_m > 0.0)) throw invalid_argument("Pipeline: coarse_support_gate_m must be > 0");
     if (options.retry_coarse_k < 0) throw invalid_argument("Pipeline: retry_coarse_k must be >= 0");
-    if (!(options.support_gate_m > 0.0)) throw invalid_argument("Pipeline: support_gate_m must be > 0");
+    DenseVerifier{options.dense_check}.validate();
     if (!(options.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: recentre_beyond_m must be >= 0");
     if (!(options.min_scene_std_m >= 0.0)) throw invalid_argument("Pipeline: min_scene_std_m must be >= 0");
     validate_levels();

@@ -1,0 +1,87 @@
+#pragma once
+// Final check of an answer after the dense refinement (the default preset):
+// the refinement must be constrained in every direction, the refined source
+// must lie on target surfaces, off the ground and along the scene's least
+// constrained direction, and it must be better supported than its symmetric
+// alternatives. Not part of the paper; what each threshold separates, as
+// measured: docs/result.md.
+#include <string>
+
+#include "eadreg/core/error.hpp"
+#include "eadreg/core/types.hpp"
+#include "eadreg/search/kdtree.hpp"
+#include "eadreg/solver/point_to_plane_icp.hpp"
+#include "eadreg/solver/support.hpp"
+#include "eadreg/solver/symmetry_check.hpp"
+
+namespace eadreg {
+
+struct DenseVerifierOptions {
+  double min_inlier_ratio = 0.1;             ///< PointToPlaneIcpResult::inlier_ratio
+  double min_structure_ratio = 0.06;         ///< PointToPlaneIcpResult::structure_ratio (off the ground)
+  double min_weak_direction_support = 0.15;  ///< weak_direction_support() within support_gate_m
+  double support_gate_m = 0.3;
+  SymmetryCheckOptions symmetry{};  ///< last: better supported than its 90/180-degree turns
+};
+
+/// Which check failed, in the order they run.
+enum class DenseVerdict {
+  ok,
+  unconstrained,  ///< the refinement's information leaves a direction free
+  low_support,    ///< too few points on surfaces, off the ground, or along the weak direction
+  ambiguous,      ///< a symmetric alternative is about as well supported
+};
+
+struct DenseCheck {
+  DenseVerdict verdict = DenseVerdict::ok;
+  double weak_direction_support = 0.0;  ///< always measured
+  double symmetry_margin = 0.0;         ///< SymmetryCheckResult::margin; 0 when the symmetry check did not run
+  std::string message;                  ///< why not ok
+  bool ok() const { return verdict == DenseVerdict::ok; }
+};
+
+struct DenseVerifier {
+  DenseVerifierOptions options{};
+
+  void validate() const {
+    if (!(options.support_gate_m > 0.0)) throw invalid_argument("DenseVerifier: support_gate_m must be > 0");
+  }
+
+  /// Checks the refinement `icp` of `source_dense` against the target's
+  /// dense tree, its normals (one per point) and the least constrained
+  /// horizontal direction of those normals.
+  DenseCheck check(const PointToPlaneIcpResult& icp, const Points3f& source_dense, const KdTree3f& target_tree,
+                   const Points3f& target_normals, const Eigen::Vector2d& weak_direction) const {
+    validate();
+    DenseCheck c;
+    c.weak_direction_support = weak_direction_support(source_dense, icp.T_target_source, target_tree.points(),
+                                                      target_normals, weak_direction, options.support_gate_m);
+    const auto percent = [](double x) { return std::to_string(x * 100.0) + "%"; };
+    if (icp.degenerate) {
+      c.verdict = DenseVerdict::unconstrained;
+      c.message = "the dense refinement is unconstrained in some direction (smallest information eigenvalue " +
+                  std::to_string(icp.min_information_eigenvalue) + ")";
+    } else if (icp.inlier_ratio < options.min_inlier_ratio) {
+      c.verdict = DenseVerdict::low_support;
+      c.message = "only " + percent(icp.inlier_ratio) + " of the source points found a target surface";
+    } else if (icp.structure_ratio < options.min_structure_ratio) {
+      c.verdict = DenseVerdict::low_support;
+      c.message = "only " + percent(icp.structure_ratio) + " of the source points found a target surface off the ground";
+    } else if (c.weak_direction_support < options.min_weak_direction_support) {
+      c.verdict = DenseVerdict::low_support;
+      c.message = "only " + percent(c.weak_direction_support) +
+                  " support along the least constrained horizontal direction (a straight street?)";
+    } else {
+      const SymmetryCheckResult symmetry =
+          SymmetryCheck{options.symmetry}.check(source_dense, icp.T_target_source, target_tree, target_normals);
+      c.symmetry_margin = symmetry.margin;
+      if (!symmetry.ok) {
+        c.verdict = DenseVerdict::ambiguous;
+        c.message = symmetry.message;
+      }
+    }
+    return c;
+  }
+};
+
+}  // namespace eadreg
