@@ -157,7 +157,10 @@ class BackboneNet {
       for (Eigen::Index i = 0; i < n; ++i) {
         for (Eigen::Index k = 0; k < kl; ++k) {
           const Eigen::Vector3f d = dense.col(graph.local(k, i0 + i)) - c.col(i0 + i);
-          input.col(i * kl + k) << d, d.norm();
+          // Fixed-size writes: the comma initializer into a dynamic block
+          // drew a false -Warray-bounds from GCC 12 with AVX-512.
+          input.col(i * kl + k).head<3>() = d;
+          input(3, i * kl + k) = d.norm();
         }
       }
       run_layers(local_, input, a, b);
