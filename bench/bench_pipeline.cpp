@@ -1,5 +1,6 @@
 // The whole pipeline and its stages on a simulated HDL-64E pair (~120k raw
-// points per scan, 16384 after preprocessing), with the shipped model.
+// points per scan, 16384 after preprocessing), with the shipped model (the
+// learned backbone); BM_Pipeline also with the FPFH baseline model.
 #include <benchmark/benchmark.h>
 
 #include <random>
@@ -23,15 +24,43 @@ std::shared_ptr<const eadreg::Model> model() {
   return m;
 }
 
+std::shared_ptr<const eadreg::Model> fpfh_model() {
+  static const auto m = eadreg::Model::load(EADREG_BENCH_FPFH_MODEL);
+  return m;
+}
+
 eadreg::PipelineOptions preset(int which) { return which == 0 ? eadreg::presets::kitti() : eadreg::presets::paper(); }
 
 void BM_Pipeline(benchmark::State& state) {
   eadreg::PipelineOptions options = preset(static_cast<int>(state.range(0)));
   options.threads = static_cast<int>(state.range(1));
-  const eadreg::Pipeline<> pipeline(model(), options);
+  const eadreg::ModelPipeline pipeline(state.range(2) ? fpfh_model() : model(), options);
   for (auto _ : state) benchmark::DoNotOptimize(pipeline.register_pair(pair().source.xyz, pair().target.xyz));
 }
-BENCHMARK(BM_Pipeline)->ArgNames({"paper", "threads"})->Args({0, 1})->Args({0, 2})->Args({1, 1})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Pipeline)
+    ->ArgNames({"paper", "threads", "fpfh"})
+    ->Args({0, 1, 0})
+    ->Args({0, 2, 0})
+    ->Args({1, 1, 0})
+    ->Args({0, 1, 1})
+    ->Args({1, 1, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+/// The default preset at N dense points per cloud, from one finer voxel grid
+/// (0.05 m) so that only the point count changes: the cost should grow no
+/// faster than N.
+void BM_PipelineScale(benchmark::State& state) {
+  const auto points = static_cast<std::size_t>(state.range(0));
+  eadreg::LearnedPipeline pipeline(model(), eadreg::presets::kitti());
+  pipeline.sampler = eadreg::Preprocessor{eadreg::VoxelGridParams{0.05}, points};
+  if (static_cast<std::size_t>(pipeline.sampler(pair().target.xyz.cast<float>(), 0).voxels) < points) {
+    state.SkipWithError("fewer voxels than points at 0.05 m");
+    return;
+  }
+  for (auto _ : state) benchmark::DoNotOptimize(pipeline.register_pair(pair().source.xyz, pair().target.xyz));
+}
+BENCHMARK(BM_PipelineScale)->ArgName("points")->Arg(4096)->Arg(16384)->Arg(65536)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_Preprocess(benchmark::State& state) {
   const eadreg::Preprocessor sampler;
@@ -40,7 +69,7 @@ void BM_Preprocess(benchmark::State& state) {
 BENCHMARK(BM_Preprocess)->Unit(benchmark::kMillisecond);
 
 void BM_Describe(benchmark::State& state) {
-  const eadreg::Pipeline<> pipeline(model(), eadreg::presets::kitti());
+  const eadreg::LearnedPipeline pipeline(model(), eadreg::presets::kitti());
   for (auto _ : state) benchmark::DoNotOptimize(pipeline.describe(pair().source.xyz, 1));
 }
 BENCHMARK(BM_Describe)->Unit(benchmark::kMillisecond);
@@ -50,7 +79,7 @@ BENCHMARK(BM_Describe)->Unit(benchmark::kMillisecond);
 struct Described {
   eadreg::CloudFeatures source, target;
   Described() {
-    const eadreg::Pipeline<> pipeline(model(), eadreg::presets::kitti());
+    const eadreg::LearnedPipeline pipeline(model(), eadreg::presets::kitti());
     source = pipeline.describe(pair().source.xyz, 1);
     target = pipeline.describe(pair().target.xyz, 2);
   }
@@ -123,6 +152,18 @@ void BM_DenseRefinement(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_DenseRefinement)->Unit(benchmark::kMillisecond);
+
+/// The default preset's final checks on the refined answer (solver/dense_verifier.hpp).
+void BM_DenseVerifier(benchmark::State& state) {
+  const auto& d = described();
+  const eadreg::Points3f& normals = refinement_normals();
+  const Eigen::Vector2d weak = eadreg::least_constrained_direction(normals);
+  const eadreg::PointToPlaneIcpResult icp =
+      eadreg::PointToPlaneIcp{}.refine(d.source.dense, *d.target.dense_tree, normals, pair().T_target_source);
+  const eadreg::DenseVerifier verifier{eadreg::presets::kitti().dense_check};
+  for (auto _ : state) benchmark::DoNotOptimize(verifier.check(icp, d.source.dense, *d.target.dense_tree, normals, weak));
+}
+BENCHMARK(BM_DenseVerifier)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 
