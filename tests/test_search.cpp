@@ -251,6 +251,60 @@ TEST_CASE("feature_knn rejects descriptors whose distances overflow float", "[se
   CHECK_THROWS_AS(eadreg::feature_knn(queries, references, 2), eadreg::invalid_argument);
 }
 
+TEST_CASE("KdTree3f knn_within equals kNN cut at the radius, ties and coincident points included", "[search][kdtree]") {
+  std::mt19937_64 rng(31);
+  eadreg::Points3f base = random_cloud(400, 3.0f, rng);
+  for (Eigen::Index i = 0; i < base.cols(); ++i) base(2, i) = std::round(base(2, i));  // equidistant layers
+  const eadreg::KdTree3f tree(base.replicate(1, 2));  // every point twice
+  std::vector<std::uint32_t> a(40), b(40);
+  std::vector<float> da(40), db(40);
+  for (Eigen::Index q = 0; q < 60; ++q) {
+    const Eigen::Vector3f query = q < 30 ? Eigen::Vector3f(base.col(q)) : random_cloud(1, 4.0f, rng).col(0);
+    for (const std::size_t k : {std::size_t{1}, std::size_t{7}, std::size_t{40}}) {
+      for (const float radius : {0.0f, 0.4f, 1.0f, 2.5f, 50.0f}) {
+        std::size_t expected = tree.knn(query, k, a.data(), da.data());
+        while (expected > 0 && !(da[expected - 1] < radius * radius)) --expected;
+        const std::size_t found = tree.knn_within(query, k, radius, b.data(), db.data());
+        REQUIRE(found == expected);
+        for (std::size_t j = 0; j < found; ++j) {
+          CHECK(b[j] == a[j]);
+          CHECK(db[j] == da[j]);
+        }
+      }
+    }
+  }
+  CHECK(tree.knn_within(base.col(0), 0, 1.0f, b.data(), db.data()) == 0);
+  CHECK_THROWS_AS(tree.knn_within(base.col(0), 3, -1.0f, b.data(), db.data()), eadreg::invalid_argument);
+  CHECK_THROWS_AS(tree.knn_within(base.col(0), 3, std::numeric_limits<float>::infinity(), b.data(), db.data()),
+                  eadreg::invalid_argument);
+  CHECK_THROWS_AS(tree.knn_within(Eigen::Vector3f(std::numeric_limits<float>::quiet_NaN(), 0, 0), 3, 1.0f, b.data(),
+                                  db.data()),
+                  eadreg::invalid_argument);
+}
+
+TEST_CASE("KdTree3f nearest_within is nearest() inside the bound (inclusive) and nothing outside", "[search][kdtree]") {
+  std::mt19937_64 rng(32);
+  const eadreg::Points3f cloud = random_cloud(500, 3.0f, rng);
+  const eadreg::KdTree3f tree(cloud.replicate(1, 2));
+  const eadreg::Points3f queries = random_cloud(300, 4.0f, rng);
+  for (Eigen::Index q = 0; q < queries.cols(); ++q) {
+    const auto [index, d2] = tree.nearest(queries.col(q));
+    for (const float bound : {0.0f, 0.5f * d2, d2, 2.0f * d2, 0.05f, 1.0f}) {
+      const auto found = tree.nearest_within(queries.col(q), bound);
+      REQUIRE(found.has_value() == (d2 <= bound));
+      if (found) {
+        CHECK(found->first == index);
+        CHECK(found->second == d2);
+      }
+    }
+  }
+  CHECK(tree.nearest_within(cloud.col(3), 0.0f).has_value());  // the point itself, at distance 0
+  CHECK_THROWS_AS(tree.nearest_within(cloud.col(0), -1.0f), eadreg::invalid_argument);
+  CHECK_THROWS_AS(tree.nearest_within(cloud.col(0), std::numeric_limits<float>::quiet_NaN()), eadreg::invalid_argument);
+  CHECK_THROWS_AS(tree.nearest_within(Eigen::Vector3f(0, std::numeric_limits<float>::infinity(), 0), 1.0f),
+                  eadreg::invalid_argument);
+}
+
 TEST_CASE("KdTree3f radius search rejects bad radii, accepts zero", "[search][kdtree][errors]") {
   std::mt19937_64 rng(28);
   const eadreg::Points3f base = random_cloud(50, 2.0f, rng);

@@ -10,6 +10,7 @@
 // smallest covariance eigenvalue, flipped to face the viewpoint (the sensor,
 // at the origin of the scan frame by default). See docs/detector.md.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -75,13 +76,11 @@ inline std::size_t keep_nearest(std::vector<std::uint32_t>& idx, std::vector<flo
 inline std::size_t gather_neighbourhood(const KdTree3f& tree, const Eigen::Vector3f& query,
                                         const Neighbourhood& neighbourhood, std::vector<std::uint32_t>& idx,
                                         std::vector<float>& d2) {
-  const float r2 = neighbourhood.radius * neighbourhood.radius;
   if (neighbourhood.max_neighbours > 0) {
     const std::size_t k = std::min<std::size_t>(neighbourhood.max_neighbours, static_cast<std::size_t>(tree.size()));
     idx.resize(k);
     d2.resize(k);
-    std::size_t found = tree.knn(query, k, idx.data(), d2.data());
-    while (found > 0 && !(d2[found - 1] < r2)) --found;  // same strict test as the radius search
+    const std::size_t found = tree.knn_within(query, k, neighbourhood.radius, idx.data(), d2.data());
     idx.resize(found);
     d2.resize(found);
     return found;
@@ -258,6 +257,25 @@ class SpatialHash {
   std::vector<float> xyz_;
 };
 
+// Column indices of `points` sorted by the cubic cell (edge `cell`) they lie
+// in, cells in lexicographic order; ties keep the column order.
+inline std::vector<Eigen::Index> spatial_order(const Points3f& points, float cell) {
+  const auto n = static_cast<std::size_t>(points.cols());
+  std::vector<std::array<std::int64_t, 3>> key(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    for (int a = 0; a < 3; ++a) {
+      const double c = std::floor(static_cast<double>(points(a, static_cast<Eigen::Index>(i))) / cell);
+      key[i][static_cast<std::size_t>(a)] = static_cast<std::int64_t>(std::clamp(c, -1e15, 1e15));
+    }
+  }
+  std::vector<Eigen::Index> order(n);
+  for (std::size_t i = 0; i < n; ++i) order[i] = static_cast<Eigen::Index>(i);
+  std::stable_sort(order.begin(), order.end(), [&key](Eigen::Index a, Eigen::Index b) {
+    return key[static_cast<std::size_t>(a)] < key[static_cast<std::size_t>(b)];
+  });
+  return order;
+}
+
 inline Eigen::Vector3f towards_viewpoint(const Eigen::Vector3f& at, const Eigen::Vector3f& viewpoint) {
   const Eigen::Vector3f v = viewpoint - at;
   const float n = v.norm();
@@ -349,6 +367,10 @@ inline Points3f estimate_normals_at(const KdTree3f& tree, const Points3f& querie
   const bool capped = options.neighbourhood.max_neighbours > 0;
   std::unique_ptr<detail::SpatialHash> hash;
   if (!capped) hash = std::make_unique<detail::SpatialHash>(tree.points(), options.neighbourhood.radius);
+  // Queries in the order of 1 m cells: consecutive searches then walk the
+  // same part of the tree (~15% faster on a shuffled scan). Each normal
+  // depends on its query alone, so the result is the same.
+  const std::vector<Eigen::Index> order = detail::spatial_order(queries, 1.0f);
 #ifdef _OPENMP
 #pragma omp parallel num_threads(threads)
 #endif
@@ -358,7 +380,8 @@ inline Points3f estimate_normals_at(const KdTree3f& tree, const Points3f& querie
 #ifdef _OPENMP
 #pragma omp for schedule(static)
 #endif
-    for (Eigen::Index i = 0; i < queries.cols(); ++i) {
+    for (Eigen::Index o = 0; o < queries.cols(); ++o) {
+      const Eigen::Index i = order[static_cast<std::size_t>(o)];
       const Eigen::Vector3f q = queries.col(i);
       const std::size_t n = capped ? detail::gather_neighbourhood(tree, q, options.neighbourhood, idx, d2)
                                    : hash->gather(q, options.neighbourhood, idx, d2);

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cstdint>
 #include <cmath>
+#include <limits>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -49,6 +51,26 @@ class KdTree3f {
     return {index, squared_distance};
   }
 
+  /// The nearest point with squared distance <= `max_squared_distance`
+  /// (finite, >= 0) to `query`, as {index, squared distance}, or nothing. The
+  /// same point as nearest() when that one is within the bound, found
+  /// without visiting subtrees beyond it.
+  std::optional<std::pair<std::uint32_t, float>> nearest_within(const Eigen::Vector3f& query,
+                                                                 float max_squared_distance) const {
+    if (!std::isfinite(max_squared_distance) || max_squared_distance < 0.0f) {
+      throw invalid_argument("KdTree3f::nearest_within: the bound must be finite and >= 0, found " +
+                             std::to_string(max_squared_distance));
+    }
+    require_finite_query(query, "KdTree3f::nearest_within");
+    std::uint32_t index = 0;
+    float squared_distance = 0.0f;
+    // The result set keeps distances strictly below its bound.
+    NearestWithin result(&index, &squared_distance, 1, std::nextafter(max_squared_distance, std::numeric_limits<float>::infinity()));
+    index_->findNeighbors(result, query.data(), nanoflann::SearchParams());
+    if (result.size() == 0) return std::nullopt;
+    return std::make_pair(index, squared_distance);
+  }
+
   /// kNN for every column of `queries`: k x M index and squared-distance
   /// matrices (column j answers query j). Requires k <= size() and finite
   /// queries.
@@ -67,6 +89,22 @@ class KdTree3f {
       }
       index_->knnSearch(queries.col(j).data(), k, indices.col(j).data(), squared_distances.col(j).data());
     }
+  }
+
+  /// The k nearest neighbours of `query` strictly closer than `radius` (not
+  /// squared), nearest first: the same points as knn() cut at the radius,
+  /// but the radius bounds the search from the start, so far subtrees are
+  /// never visited. Returns the count (<= k). The radius must be finite and
+  /// >= 0, the query finite.
+  std::size_t knn_within(const Eigen::Vector3f& query, std::size_t k, float radius, std::uint32_t* indices,
+                         float* squared_distances) const {
+    if (!std::isfinite(radius) || radius < 0.0f) {
+      throw invalid_argument("KdTree3f::knn_within: radius must be finite and >= 0, found " + std::to_string(radius));
+    }
+    require_finite_query(query, "KdTree3f::knn_within");
+    NearestWithin result(indices, squared_distances, k, radius * radius);
+    if (k > 0) index_->findNeighbors(result, query.data(), nanoflann::SearchParams());
+    return result.size();
   }
 
   /// All points strictly closer than `radius` (not squared) to `query`,
@@ -90,6 +128,37 @@ class KdTree3f {
   static void require_finite_query(const Eigen::Vector3f& query, const char* what) {
     if (!query.allFinite()) throw invalid_argument(std::string(what) + ": query has a NaN or infinite coordinate");
   }
+
+  // nanoflann result set: the k nearest with squared distance < bound, kept
+  // sorted (insertion, as nanoflann's KNNResultSet). worstDist() is the bound
+  // until k are found, which prunes the search to the radius.
+  class NearestWithin {
+   public:
+    using DistanceType = float;
+    using IndexType = std::uint32_t;
+    NearestWithin(std::uint32_t* indices, float* distances, std::size_t k, float bound)
+        : indices_(indices), distances_(distances), k_(k), bound_(bound) {}
+    std::size_t size() const { return count_; }
+    bool full() const { return count_ == k_; }
+    float worstDist() const { return count_ < k_ ? bound_ : distances_[k_ - 1]; }
+    bool addPoint(float distance, std::uint32_t index) {
+      if (!(distance < worstDist())) return true;
+      std::size_t i = count_ < k_ ? count_++ : k_ - 1;
+      for (; i > 0 && distances_[i - 1] > distance; --i) {
+        distances_[i] = distances_[i - 1];
+        indices_[i] = indices_[i - 1];
+      }
+      distances_[i] = distance;
+      indices_[i] = index;
+      return true;
+    }
+
+   private:
+    std::uint32_t* indices_;
+    float* distances_;
+    std::size_t k_, count_ = 0;
+    float bound_;
+  };
 
   struct Adaptor {
     Points3f points;

@@ -106,8 +106,9 @@ class PointToPlaneIcp {
       for (Eigen::Index i = 0; i < n_source; i += stride) {
         ++visited;
         const Eigen::Vector3d p = R * source_d.col(i) + t;
-        const auto [j, d2] = target_tree.nearest(p.cast<float>());
-        if (d2 > gate2) continue;
+        const auto found = target_tree.nearest_within(p.cast<float>(), gate2);
+        if (!found) continue;
+        const std::uint32_t j = found->first;
         const Eigen::Vector3d q = target.col(j).cast<double>();
         const Eigen::Vector3d n = target_normals.col(j).cast<double>();
         const double r = n.dot(p - q);

@@ -58,7 +58,7 @@ struct SuperpointVerifier {
     Points3f inliers(3, n);
     Eigen::Index m = 0;
     for (Eigen::Index i = 0; i < n; ++i) {
-      if (target_dense_tree.nearest(warped.col(i)).second <= gate2) inliers.col(m++) = warped.col(i);
+      if (target_dense_tree.nearest_within(warped.col(i), gate2)) inliers.col(m++) = warped.col(i);
     }
     inliers.conservativeResize(3, m);
     const Points3f inlier_normals = estimate_normals_at(target_dense_tree, inliers, options.normals);

@@ -56,9 +56,9 @@ inline AnswerSupport answer_support(const Points3f& source, const Transform& T_t
   const float gate2 = static_cast<float>(gate * gate);
   Eigen::Index structure = 0, along = 0;
   for (Eigen::Index i = 0; i < warped.cols(); ++i) {
-    const auto [j, d2] = target_tree.nearest(warped.col(i));
-    if (d2 > gate2) continue;
-    const Eigen::Vector3f n = target_normals.col(j);
+    const auto found = target_tree.nearest_within(warped.col(i), gate2);
+    if (!found) continue;
+    const Eigen::Vector3f n = target_normals.col(found->first);
     if (std::abs(n.z()) < max_normal_z) ++structure;
     if (facing_weight(n, weak_direction) >= min_facing_weight) ++along;
   }
@@ -89,7 +89,7 @@ inline double weak_direction_support(const Points3f& source, const Transform& T_
     const double w = facing_weight(target_normals.col(j), weak_direction);
     if (w < min_facing_weight) continue;
     total += w;
-    if (warped_tree.nearest(target.col(j)).second <= gate2) supported += w;
+    if (warped_tree.nearest_within(target.col(j), gate2)) supported += w;
   }
   return total > 0.0 ? supported / total : 0.0;
 }

@@ -110,8 +110,9 @@ class SymmetryCheck {
     const Eigen::Vector3f t = T_target_source.topRightCorner<3, 1>().cast<float>();
     for (Eigen::Index i = 0; i < source.cols(); ++i) {
       const Eigen::Vector3f p = R * source.col(i) + t;
-      const auto [j, d2] = target_tree.nearest(p);
-      if (d2 > nn2) continue;
+      const auto found = target_tree.nearest_within(p, nn2);
+      if (!found) continue;
+      const std::uint32_t j = found->first;
       const Eigen::Vector3f q = target_tree.points().col(j);
       if (std::abs(target_normals.col(j).dot(upf)) > options.max_normal_vertical) continue;
       if (std::abs(target_normals.col(j).dot(p - q)) <= options.plane_gate_m) ++supported;
