@@ -65,7 +65,8 @@ class KdTree3f {
     std::uint32_t index = 0;
     float squared_distance = 0.0f;
     // The result set keeps distances strictly below its bound.
-    NearestWithin result(&index, &squared_distance, 1, std::nextafter(max_squared_distance, std::numeric_limits<float>::infinity()));
+    const float bound = std::nextafter(max_squared_distance, std::numeric_limits<float>::infinity());
+    NearestWithin result(&index, &squared_distance, 1, bound);
     index_->findNeighbors(result, query.data(), nanoflann::SearchParams());
     if (result.size() == 0) return std::nullopt;
     return std::make_pair(index, squared_distance);
