@@ -716,7 +716,7 @@ class Pipeline {
   void dense_refine_and_verify(RegistrationResult& r, const CloudFeatures& src, const CloudFeatures& tgt,
                                double& dense_ms) const {
     using clock = std::chrono::steady_clock;
-    auto t = clock::now();
+    const auto t = clock::now();
     if (!options.dense_refinement) {
       // Without the dense refinement the fine superpoints are checked instead.
       const double confidence = options.only_coarse ? r.coarse_confidence : r.fine_confidence;
