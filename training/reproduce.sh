@@ -48,22 +48,26 @@ if [ -d "$kitti/sequences/00" ]; then
 fi
 
 # The superpoint verifier's thresholds (docs/result.md): paper-preset evals
-# of the simulated calibration set (seeds 2001-2004, never trained on) and,
-# with KITTI=1 and when there, KITTI 00_train (as the shipped learned model;
-# the FPFH one is calibrated on the simulated set alone); calibrate_verifier.py
-# with MARGIN writes them into MODEL.
+# of the simulated calibration sets (seeds 2001-2004, 5301-5304, 5401-5404,
+# 5501-5504: never trained on; 1280 pairs, every sensor) and, with KITTI=1
+# and when there, KITTI 00_train (as the shipped learned model; the FPFH one
+# is calibrated on the simulated sets alone); calibrate_verifier.py with
+# MARGIN writes them into MODEL.
 calibrate() {
   local model=$1 margin=$2 with_kitti=$3 evals=() i=0
-  if [ ! -f "$work/sim_calib.done" ]; then
+  if [ ! -f "$work/sim_calib16.done" ]; then
     rm -rf "$work/sim_calib"
-    for spec in "2001 suburban hdl64e" "2002 urban vlp32c" "2003 rural vlp16" "2004 parking os1_128"; do
+    for spec in "2001 suburban hdl64e" "2002 urban vlp32c" "2003 rural vlp16" "2004 parking os1_128" \
+      "5301 suburban hdl64e" "5302 urban vlp32c" "5303 rural vlp16" "5304 parking os1_128" \
+      "5401 suburban hdl64e" "5402 urban vlp32c" "5403 rural vlp16" "5404 parking os1_128" \
+      "5501 urban hdl64e" "5502 rural vlp32c" "5503 parking vlp16" "5504 suburban os1_128"; do
       set -- $spec
       "$sim" --seed $1 --style $2 --sensor $3 --frames 90 --gap 10 --out "$work/sim_calib" --sequence $(printf %02d $i) --quiet
       i=$((i + 1))
     done
-    touch "$work/sim_calib.done"
+    touch "$work/sim_calib16.done"
   fi
-  for s in 00 01 02 03; do
+  for s in $(seq -w 0 15); do
     "$cli" eval --kitti "$work/sim_calib" --seq $s --preset paper --weights "$model" --json "$work/calib_$s.json" >/dev/null
     evals+=("$work/calib_$s.json")
   done
