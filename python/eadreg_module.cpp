@@ -17,6 +17,7 @@
 #include <eadreg/core/metrics.hpp>
 #include <eadreg/eadreg.hpp>
 #include <eadreg/embedded_model.hpp>
+#include <eadreg/io/kitti_correction.hpp>
 #include <eadreg/io/point_cloud_file.hpp>
 
 namespace py = pybind11;
@@ -447,12 +448,14 @@ PYBIND11_MODULE(eadreg, m) {
 
   m.def(
       "read_points",
-      [](const std::string& path) {
+      [](const std::string& path, py::handle vertical_angle_correction) {
+        const double degrees = real_option("vertical_angle_correction", vertical_angle_correction, -10.0, 10.0);
         auto* xyz = new eadreg::Points3f;
         py::capsule owner(xyz, [](void* p) { delete static_cast<eadreg::Points3f*>(p); });
         {
           py::gil_scoped_release release;
           *xyz = eadreg::io::read_point_cloud(path).xyz;
+          if (degrees != 0.0) eadreg::io::correct_vertical_angle(*xyz, degrees);
         }
         // 3 x N column-major floats are N x 3 row-major: returned without a copy.
         const py::ssize_t n = xyz->cols();
@@ -460,7 +463,10 @@ PYBIND11_MODULE(eadreg, m) {
                                   {static_cast<py::ssize_t>(3 * sizeof(float)), static_cast<py::ssize_t>(sizeof(float))},
                                   xyz->data(), owner);
       },
-      py::arg("path"), "Reads a KITTI .bin, .ply or .pcd file into an N x 3 float32 array (NaN/Inf points are rejected).");
+      py::arg("path"), py::arg("vertical_angle_correction") = 0.0,
+      "Reads a KITTI .bin, .ply or .pcd file into an N x 3 float32 array (NaN/Inf points are rejected).\n"
+      "vertical_angle_correction: degrees of elevation added to every point; 0.205 for KITTI's recorded\n"
+      "HDL-64E scans only (their intrinsic calibration error, docs/odometry.md).");
 
   m.def(
       "rte_rre",

@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "eadreg/io/kitti_correction.hpp"
 #include "eadreg/io/kitti_dataset.hpp"
 
 #include "temp_dir.hpp"
@@ -351,4 +352,48 @@ TEST_CASE("KittiSequence on the real sequence 00: poses agree with the pair list
   const eadreg::io::Scan scan = seq.read_scan(0);
   CHECK(scan.xyz.cols() > 100000);
   WARN("kitti00: poses vs pair list, worst " << worst_t << " m and " << worst_r << " deg over 91 pairs");
+}
+
+TEST_CASE("correct_vertical_angle raises each point's elevation and keeps its range and azimuth", "[io][kitti]") {
+  using eadreg::io::correct_vertical_angle;
+  const double a = eadreg::io::kitti_vertical_angle_offset_deg * EIGEN_PI / 180.0;
+  eadreg::Points3f xyz(3, 3);
+  xyz.col(0) << 10.0f, 0.0f, 0.0f;
+  xyz.col(1) << -3.0f, 4.0f, -1.5f;
+  xyz.col(2) << 0.0f, 0.0f, 2.0f;  // on the z axis: no azimuth, unchanged
+  const eadreg::Points3f before = xyz;
+  correct_vertical_angle(xyz);
+  CHECK(xyz(0, 0) == Approx(10.0 * std::cos(a)).epsilon(1e-6));
+  CHECK(xyz(1, 0) == Approx(0.0).margin(1e-9));
+  CHECK(xyz(2, 0) == Approx(10.0 * std::sin(a)).epsilon(1e-5));
+  for (int i = 0; i < 2; ++i) {
+    CHECK(xyz.col(i).norm() == Approx(before.col(i).norm()).epsilon(1e-6));
+    CHECK(std::atan2(xyz(1, i), xyz(0, i)) == Approx(std::atan2(before(1, i), before(0, i))).epsilon(1e-6));
+    const double elevation_before = std::atan2(before(2, i), before.col(i).head<2>().norm());
+    const double elevation_after = std::atan2(xyz(2, i), xyz.col(i).head<2>().norm());
+    CHECK(elevation_after - elevation_before == Approx(a).epsilon(1e-4));
+  }
+  CHECK(xyz.col(2) == before.col(2));
+}
+
+TEST_CASE("correct_vertical_angle flattens the cone that a low elevation makes of flat ground", "[io][kitti]") {
+  // Flat ground 1.73 m below the sensor, seen by beams 0.205 degrees lower
+  // than their coordinates say: the recorded points rise with range.
+  eadreg::Points3f ground(3, 400);
+  for (int i = 0; i < 400; ++i) {
+    const double range = 5.0 + 0.15 * i, azimuth = 0.37 * i;
+    ground.col(i) << static_cast<float>(range * std::cos(azimuth)), static_cast<float>(range * std::sin(azimuth)), -1.73f;
+  }
+  eadreg::Points3f recorded = ground;
+  eadreg::io::correct_vertical_angle(recorded, -eadreg::io::kitti_vertical_angle_offset_deg);
+  CHECK(recorded.row(2).maxCoeff() - recorded.row(2).minCoeff() > 0.2f);  // a cone, 0.2 m over 60 m
+  eadreg::io::correct_vertical_angle(recorded);
+  CHECK((recorded - ground).cwiseAbs().maxCoeff() < 1e-4f);
+}
+
+TEST_CASE("correct_vertical_angle rejects an angle that is not a small finite number", "[io][kitti]") {
+  eadreg::Points3f xyz = eadreg::Points3f::Ones(3, 4);
+  CHECK_THROWS_WITH(eadreg::io::correct_vertical_angle(xyz, 45.0), Catch::Contains("|degrees| <= 10"));
+  CHECK_THROWS_AS(eadreg::io::correct_vertical_angle(xyz, std::nan("")), eadreg::invalid_argument);
+  CHECK(xyz == eadreg::Points3f::Ones(3, 4));
 }

@@ -197,6 +197,12 @@ def test_api(args):
     raw = np.fromfile(source_path, dtype="<f4").reshape(-1, 4)[:, :3]
     assert source.dtype == np.float32 and source.shape == raw.shape and source.flags.c_contiguous
     assert np.array_equal(source, raw), "read_points differs from the raw .bin"
+    raised = eadreg.read_points(source_path, vertical_angle_correction=0.205)
+    horizontal = np.hypot(raw[:, 0], raw[:, 1])
+    far = horizontal > 1.0
+    elevation = lambda p: np.arctan2(p[far, 2], np.hypot(p[far, 0], p[far, 1]))
+    assert np.allclose(np.degrees(elevation(raised) - elevation(raw)), 0.205, atol=1e-3), "vertical_angle_correction"
+    expect_raises(ValueError, lambda: eadreg.read_points(source_path, vertical_angle_correction=30.0), "vertical_angle_correction")
 
     model = eadreg.embedded_model()
     assert len(model.levels) >= 2 and model.descriptor_type == "learned" and model.coarse_k > 0

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include <eadreg/io/kitti_correction.hpp>
 #include <eadreg/io/kitti_dataset.hpp>
 #include <eadreg/io/point_cloud_file.hpp>
 #include <eadreg/nn/weights_file.hpp>
@@ -26,12 +27,23 @@ constexpr io::NonFinite kScanPolicy = io::NonFinite::drop_where_allowed;
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "min-consistent", "retry-K", "fine-state", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak"};
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "min-consistent", "retry-K", "fine-state", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction"};
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
   static const std::set<std::string> f{"only-coarse", "no-gmm", "no-ground-mask"};
   return f;
+}
+
+/// Reads a scan as every registering subcommand does; with
+/// --vertical-angle-correction DEG (KITTI's recorded HDL-64E scans only,
+/// io/kitti_correction.hpp) every point is raised by DEG degrees.
+inline io::Scan read_scan(const std::string& path, const Args& args, io::NonFinite policy = kScanPolicy) {
+  io::Scan scan = io::read_point_cloud(path, policy);
+  if (args.has("vertical-angle-correction")) {
+    io::correct_vertical_angle(scan.xyz, args.real("vertical-angle-correction", 0.0, -10.0, 10.0));
+  }
+  return scan;
 }
 
 /// --weights, else $EADREG_MODEL, else the model next to the binary's

@@ -57,7 +57,9 @@ const char* kPipelineUsage =
     "                  --fine-state real|zero|noise (what F_f sees as C_t; zero/noise are ablations)\n"
     "                  --verify-confidence C --verify-inliers R --verify-structure R --verify-weak R\n"
     "                  (the final check without dense refinement, paper preset: docs/result.md)\n"
-    "scans: KITTI .bin, .ply or .pcd (NaN points of a PCD are dropped and counted)\n"
+    "scans: KITTI .bin, .ply or .pcd (NaN points of a PCD are dropped and counted);\n"
+    "       --vertical-angle-correction DEG raises every point by DEG degrees of elevation\n"
+    "       (KITTI's recorded HDL-64E scans only: 0.205; docs/odometry.md)\n"
     "model: --weights F, else $EADREG_MODEL, else the installed or source-tree models/eadreg.eadw\n";
 
 std::string usage() {
@@ -127,8 +129,8 @@ int cmd_register(const std::vector<std::string>& argv) {
   // FPFH or the learned backbone, as the model says.
   const eadreg::ModelPipeline pipeline(eadreg::cli::load_model(eadreg::cli::resolve_model_path(args)), options);
   eadreg::cli::check_pipeline_options(pipeline);
-  const auto source = eadreg::io::read_point_cloud(args.positional()[0], kScanPolicy);
-  const auto target = eadreg::io::read_point_cloud(args.positional()[1], kScanPolicy);
+  const auto source = eadreg::cli::read_scan(args.positional()[0], args);
+  const auto target = eadreg::cli::read_scan(args.positional()[1], args);
   report_dropped(args.positional()[0], source);
   report_dropped(args.positional()[1], target);
   const eadreg::RegistrationResult r = pipeline.register_pair(source.xyz, target.xyz);
@@ -193,8 +195,8 @@ int cmd_eval(const std::vector<std::string>& argv) {
     // A pair that cannot be read or registered is recorded, not fatal.
     try {
       if (!job.error.empty()) throw eadreg::io_error(job.error);
-      const auto source = eadreg::io::read_point_cloud(job.source_path, kScanPolicy);
-      const auto target = eadreg::io::read_point_cloud(job.target_path, kScanPolicy);
+      const auto source = eadreg::cli::read_scan(job.source_path, args);
+      const auto target = eadreg::cli::read_scan(job.target_path, args);
       o.dropped_non_finite = source.dropped_non_finite + target.dropped_non_finite;
       o.result = pipeline.register_pair(source.xyz, target.xyz);
       o.metrics = eadreg::evaluate_pair(o.result.T_target_source, job.T_target_source);

@@ -135,7 +135,7 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
     rec.skipped = skip > 0 && id != first && (id - first) % skip == 0;
     scan_of[id] = rec.scan;
     if (!rec.skipped) {
-      const auto scan = io::read_point_cloud(scan_path(rec.scan));
+      const auto scan = read_scan(scan_path(rec.scan), args, io::NonFinite::reject);
       const double cpu0 = thread_cpu_ms();
       rec.step = odometry.add(id, scan.xyz);
       rec.cpu_ms = thread_cpu_ms() - cpu0;

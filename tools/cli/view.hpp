@@ -508,8 +508,8 @@ inline int cmd_view(const std::vector<std::string>& argv) {
   else if (args.has("weights")) std::fprintf(stderr, "eadreg view: --weights is not used with --T\n");
 
   const std::string source_path = args.positional()[0], target_path = args.positional()[1];
-  const io::Scan source = io::read_point_cloud(source_path, kScanPolicy);
-  const io::Scan target = io::read_point_cloud(target_path, kScanPolicy);
+  const io::Scan source = read_scan(source_path, args);
+  const io::Scan target = read_scan(target_path, args);
   if (source.xyz.cols() == 0 || target.xyz.cols() == 0) {
     throw invalid_argument("view: " + (source.xyz.cols() == 0 ? source_path : target_path) + " holds no points");
   }
