@@ -239,10 +239,9 @@ eadreg::NeighbourTable table_from(const Eigen::MatrixXf& rows_by_candidate) {  /
 
 TEST_CASE("golden vectors of the learned backbone replay through the C++ backbone", "[golden][backbone]") {
   const std::string path = learned_golden_path();
-  if (!std::ifstream(path).good()) {
-    WARN("skipped: no backbone golden vectors at " << path << " (train one or set EADREG_GOLDEN)");
-    return;
-  }
+  INFO("backbone golden vectors: " << path);
+  // Shipped with the model: a missing file is a failure, not a skip.
+  REQUIRE(std::ifstream(path).good());
   const std::string suffix = ".golden.eadw";
   REQUIRE(path.size() > suffix.size());
   const eadreg::WeightsFile g = eadreg::WeightsFile::load(path);
