@@ -119,13 +119,13 @@ BENCHMARK(BM_DdimLoop)->ArgName("S")->Arg(1)->Arg(3)->Unit(benchmark::kMilliseco
 /// The target normals of the dense refinement, computed once per pair.
 const eadreg::Points3f& refinement_normals() {
   static const eadreg::Points3f n =
-      eadreg::estimate_normals(*described().target.dense_tree, eadreg::presets::kitti().dense_normals);
+      eadreg::estimate_normals(*described().target.dense_tree, eadreg::presets::kitti().dense.normals);
   return n;
 }
 
 void BM_RefinementNormals(benchmark::State& state) {
   const auto& d = described();
-  const eadreg::NormalOptions options = eadreg::presets::kitti().dense_normals;
+  const eadreg::NormalOptions options = eadreg::presets::kitti().dense.normals;
   for (auto _ : state) benchmark::DoNotOptimize(eadreg::estimate_normals(*d.target.dense_tree, options));
 }
 BENCHMARK(BM_RefinementNormals)->Unit(benchmark::kMillisecond);
@@ -137,7 +137,7 @@ void BM_AnswerSupport(benchmark::State& state) {
   for (auto _ : state) {
     benchmark::DoNotOptimize(eadreg::answer_support(d.source.levels.back().points, pair().T_target_source,
                                                     *d.target.dense_tree, refinement_normals(), weak,
-                                                    eadreg::presets::kitti().coarse_support_gate_m));
+                                                    eadreg::presets::kitti().coarse.support_gate_m));
   }
 }
 BENCHMARK(BM_AnswerSupport)->Unit(benchmark::kMillisecond);
@@ -160,7 +160,7 @@ void BM_DenseVerifier(benchmark::State& state) {
   const Eigen::Vector2d weak = eadreg::least_constrained_direction(normals);
   const eadreg::PointToPlaneIcpResult icp =
       eadreg::PointToPlaneIcp{}.refine(d.source.dense, *d.target.dense_tree, normals, pair().T_target_source);
-  const eadreg::DenseVerifier verifier{eadreg::presets::kitti().dense_check};
+  const eadreg::DenseVerifier verifier{eadreg::presets::kitti().dense.check};
   for (auto _ : state) benchmark::DoNotOptimize(verifier.check(icp, d.source.dense, *d.target.dense_tree, normals, weak));
 }
 BENCHMARK(BM_DenseVerifier)->Unit(benchmark::kMillisecond);

@@ -48,7 +48,7 @@ TEST_CASE("default preset registers a simulated pair with fixture weights", "[pi
 TEST_CASE("paper preset runs Algorithm 1 on both fine levels", "[pipeline]") {
   const auto& pair = simulated_pair();
   eadreg::PipelineOptions options = eadreg::presets::paper();
-  options.sampling_steps = 2;
+  options.fine.sampling_steps = 2;
   const eadreg::Pipeline<> pipeline(fixture_model(), options);
   const eadreg::RegistrationResult r = pipeline.register_pair(pair.source.xyz, pair.target.xyz);
   INFO("status " << eadreg::to_string(r.status) << ": " << r.message);
@@ -61,9 +61,9 @@ TEST_CASE("paper preset runs Algorithm 1 on both fine levels", "[pipeline]") {
 TEST_CASE("ablations: only coarse and without GMM", "[pipeline]") {
   const auto& pair = simulated_pair();
   eadreg::PipelineOptions options = eadreg::presets::kitti();
-  options.only_coarse = true;
-  options.use_gmm = false;
-  options.dense_refinement = false;
+  options.fine.enabled = false;
+  options.gmm.enabled = false;
+  options.dense.enabled = false;
   const eadreg::Pipeline<> pipeline(fixture_model(), options);
   const eadreg::RegistrationResult r = pipeline.register_pair(pair.source.xyz, pair.target.xyz);
   CHECK(r.T_fine_steps.empty());
@@ -113,11 +113,11 @@ TEST_CASE("pipeline input checks", "[pipeline]") {
     spoil(options);
     CHECK_THROWS_WITH(eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model(), options}), Catch::Contains(name));
   };
-  rejected([](eadreg::PipelineOptions& o) { o.coarse_hypotheses = 0; }, "coarse_hypotheses");
-  rejected([](eadreg::PipelineOptions& o) { o.coarse_cliques = 0; }, "coarse_cliques");
-  rejected([](eadreg::PipelineOptions& o) { o.coarse_support_gate_m = 0.0; }, "coarse_support_gate_m");
-  rejected([](eadreg::PipelineOptions& o) { o.retry_coarse_k = -1; }, "retry_coarse_k");
-  rejected([](eadreg::PipelineOptions& o) { o.dense_check.support_gate_m = 0.0; }, "support_gate_m");
+  rejected([](eadreg::PipelineOptions& o) { o.coarse.hypotheses = 0; }, "coarse.hypotheses");
+  rejected([](eadreg::PipelineOptions& o) { o.coarse.cliques = 0; }, "coarse.cliques");
+  rejected([](eadreg::PipelineOptions& o) { o.coarse.support_gate_m = 0.0; }, "coarse.support_gate_m");
+  rejected([](eadreg::PipelineOptions& o) { o.coarse.retry_k = -1; }, "coarse.retry_k");
+  rejected([](eadreg::PipelineOptions& o) { o.dense.check.support_gate_m = 0.0; }, "support_gate_m");
   // A model trained on other descriptors cannot drive this pipeline.
   CHECK_THROWS_WITH(eadreg::Pipeline<>(eadreg::Model::from_weights(eadreg_test::fixture_weights(16))),
                     Catch::Contains("16-d"));

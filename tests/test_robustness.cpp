@@ -476,7 +476,7 @@ TEST_CASE("robustness: scene too small for the pipeline (KITTI-like scans scaled
   CHECK_THAT(eadreg::align(pair.source.xyz, target, default_options()).message, Catch::StartsWith("the target spans"));
   // The threshold is an option: disabled, the pair is processed again.
   eadreg::PipelineOptions options = eadreg::presets::kitti();
-  options.min_scene_std_m = -1.0;
+  options.input.min_scene_std_m = -1.0;
   CHECK_THROWS_WITH(eadreg::Pipeline<>(fixture_model(), options).register_pair(source, target),
                     Catch::Contains("min_scene_std_m must be >= 0"));
 }
@@ -520,7 +520,7 @@ TEST_CASE("robustness: an exception of a stage run per cloud reaches the caller"
   // kept and rethrown after it, in every build.
   eadreg::PipelineOptions options = eadreg::presets::kitti();
   options.threads = 2;
-  options.recentre_beyond_m = 1e12;  // keep the far target where the detector sees it
+  options.input.recentre_beyond_m = 1e12;  // keep the far target where the detector sees it
   const eadreg::Pipeline<FailingDetector> pipeline(fixture_model(), options);
   const auto& pair = suburban_pair();
   const Points3f far_target = pair.target.xyz.array() + 2000.0f;
@@ -554,7 +554,7 @@ TEST_CASE("robustness: clouds 0 to 1e7 m from the origin (local map frames)", "[
   // the same answer, bit for bit, as with recentring switched off.
   eadreg::Pipeline<> never(fixture_model(), eadreg::presets::kitti());
   never.sampler.point_count = 4096;
-  never.options.recentre_beyond_m = 1e12;
+  never.options.input.recentre_beyond_m = 1e12;
   REQUIRE(pair.target.xyz.cast<double>().rowwise().mean().norm() < 20.0);
   CHECK(never.register_pair(pair.source.xyz, pair.target.xyz).T_target_source == at_origin);
 }

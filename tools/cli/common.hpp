@@ -133,27 +133,27 @@ inline PipelineOptions pipeline_options(const Args& args) {
     throw usage_error("--preset: expected 'kitti' (default) or 'paper', found '" + preset + "'");
   }
   o.threads = static_cast<int>(args.integer("threads", 1, 1, 256));
-  o.coarse_k = static_cast<int>(args.integer("K", 0, 1, 64));
-  o.fine_k = static_cast<int>(args.integer("fine-K", 0, 1, 64));
-  o.sampling_steps = static_cast<int>(args.integer("steps", 0, 1, 1000));
-  o.gmm_components = static_cast<int>(args.integer("clusters", 8, 1, 256));
+  o.coarse.k = static_cast<int>(args.integer("K", 0, 1, 64));
+  o.fine.k = static_cast<int>(args.integer("fine-K", 0, 1, 64));
+  o.fine.sampling_steps = static_cast<int>(args.integer("steps", 0, 1, 1000));
+  o.gmm.components = static_cast<int>(args.integer("clusters", 8, 1, 256));
   o.seed = static_cast<std::uint64_t>(args.integer("seed", 0, 0, (1LL << 62)));
   if (args.has("levels")) o.levels = parse_levels(args.get("levels", ""));
   if (args.has("radius")) o.descriptor_radii = {radius_option(args)};
-  o.only_coarse = args.flag("only-coarse");
-  o.use_gmm = !args.flag("no-gmm");
-  if (args.flag("no-ground-mask")) o.mask_ground = false;
-  if (args.has("ground-band")) o.ground.band_m = static_cast<float>(args.real("ground-band", 1.5, 0.0, 100.0));
-  if (args.has("cliques")) o.coarse_cliques = static_cast<int>(args.integer("cliques", 12, 1, 64));
-  if (args.has("hypotheses")) o.coarse_hypotheses = static_cast<int>(args.integer("hypotheses", 3, 1, 64));
-  if (args.has("support-gate")) o.coarse_support_gate_m = args.real("support-gate", 2.0, 0.01, 100.0);
-  if (args.has("retry-K")) o.retry_coarse_k = static_cast<int>(args.integer("retry-K", 16, 0, 64));
+  o.fine.enabled = !args.flag("only-coarse");
+  o.gmm.enabled = !args.flag("no-gmm");
+  if (args.flag("no-ground-mask")) o.gmm.mask_ground = false;
+  if (args.has("ground-band")) o.gmm.ground.band_m = static_cast<float>(args.real("ground-band", 1.5, 0.0, 100.0));
+  if (args.has("cliques")) o.coarse.cliques = static_cast<int>(args.integer("cliques", 12, 1, 64));
+  if (args.has("hypotheses")) o.coarse.hypotheses = static_cast<int>(args.integer("hypotheses", 3, 1, 64));
+  if (args.has("support-gate")) o.coarse.support_gate_m = args.real("support-gate", 2.0, 0.01, 100.0);
+  if (args.has("retry-K")) o.coarse.retry_k = static_cast<int>(args.integer("retry-K", 16, 0, 64));
   if (args.has("fine-state")) {
     const std::string state = args.get("fine-state", "real");
     if (state != "real" && state != "zero" && state != "noise") {
       throw usage_error("--fine-state: expected real, zero or noise, found '" + state + "'");
     }
-    o.fine_state = fine_state_from_string(state);
+    o.fine.state = fine_state_from_string(state);
   }
   // Thresholds of the superpoint verifier (the final check without the dense refinement).
   SuperpointVerifierOptions& v = o.superpoint_check;
@@ -161,12 +161,12 @@ inline PipelineOptions pipeline_options(const Args& args) {
   if (args.has("verify-inliers")) v.min_inlier_ratio = args.real("verify-inliers", v.min_inlier_ratio, 0.0, 1.0);
   if (args.has("verify-structure")) v.min_structure_ratio = args.real("verify-structure", v.min_structure_ratio, 0.0, 1.0);
   if (args.has("verify-weak")) v.min_weak_direction = args.real("verify-weak", v.min_weak_direction, 0.0, 1.0);
-  if (args.has("min-consistent")) o.min_consistent = static_cast<int>(args.integer("min-consistent", 4, 1, 10000));
+  if (args.has("min-consistent")) o.coarse.min_consistent = static_cast<int>(args.integer("min-consistent", 4, 1, 10000));
   if (args.has("icp-normal-radius")) {
-    o.dense_normals.neighbourhood.radius = static_cast<float>(args.real("icp-normal-radius", 3.0, 0.05, 100.0));
+    o.dense.normals.neighbourhood.radius = static_cast<float>(args.real("icp-normal-radius", 3.0, 0.05, 100.0));
   }
   if (args.has("icp-normal-neighbours")) {
-    o.dense_normals.neighbourhood.max_neighbours =
+    o.dense.normals.neighbourhood.max_neighbours =
         static_cast<std::size_t>(args.integer("icp-normal-neighbours", 48, 3, 4096));
   }
   return o;

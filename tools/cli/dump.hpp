@@ -63,7 +63,7 @@ inline bool write_dense_pair(const std::string& dir, const Points3f& source, con
   PreprocessResult pre[2];
   for (int c = 0; c < 2; ++c) {
     pre[c] = sampler(*raw[c], seed + static_cast<std::uint64_t>(c));
-    if (pre[c].voxels < static_cast<Eigen::Index>(options.min_points) ||
+    if (pre[c].voxels < static_cast<Eigen::Index>(options.input.min_points) ||
         pre[c].points.cols() < static_cast<Eigen::Index>(std::max(candidates, local_k))) {
       return false;
     }
@@ -102,12 +102,12 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
   std::vector<std::size_t> levels = parse_levels(args.get("levels", "256,512,1024"));
 
   PipelineOptions options;
-  options.gmm_components = static_cast<int>(args.integer("clusters", 8, 1, 256));
+  options.gmm.components = static_cast<int>(args.integer("clusters", 8, 1, 256));
   if (args.has("radius")) options.descriptor_radii = {radius_option(args)};
   // The coarse masks are the pipeline's: BGMM (eq. 2) and, unless
   // --no-ground-mask, not on the ground (features/ground.hpp).
-  options.mask_ground = !args.flag("no-ground-mask");
-  if (args.has("ground-band")) options.ground.band_m = static_cast<float>(args.real("ground-band", 1.5, 0.0, 100.0));
+  options.gmm.mask_ground = !args.flag("no-ground-mask");
+  if (args.has("ground-band")) options.gmm.ground.band_m = static_cast<float>(args.real("ground-band", 1.5, 0.0, 100.0));
   Preprocessor sampler;
   SuperpointDetector<UniformWeights> detector;
   detector.sizes = levels;
@@ -131,7 +131,7 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
   const auto local_k = static_cast<std::size_t>(args.integer("local-k", 32, 1, 1024));
   const auto context_k = static_cast<std::size_t>(args.integer("context-k", 16, 1, 1024));
   BgmmFilter<MeanDistance> filter;
-  filter.fitter.options.components = options.gmm_components;
+  filter.fitter.options.components = options.gmm.components;
   // Component distance of eq. 2: between means (the paper) or Bhattacharyya.
   const std::string distance = args.get("bgmm-distance", "mean");
   if (distance != "mean" && distance != "bhattacharyya") {
@@ -182,10 +182,10 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
       }
       OutlierFilterResult kept = bhattacharyya ? shape_filter.filter(s.levels[0].points, t.levels[0].points)
                                                : filter.filter(s.levels[0].points, t.levels[0].points);
-      if (options.mask_ground) {
+      if (options.gmm.mask_ground) {
         const auto drop_ground = [&](const CloudFeatures& cloud, std::vector<bool>& mask) {
           const std::vector<bool> ground =
-              ground_superpoints(*cloud.dense_tree, cloud.levels[0].points, fpfh.normals, options.ground);
+              ground_superpoints(*cloud.dense_tree, cloud.levels[0].points, fpfh.normals, options.gmm.ground);
           for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = mask[i] && !ground[i];
         };
         drop_ground(s, kept.source_mask);

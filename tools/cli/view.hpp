@@ -554,7 +554,7 @@ inline int cmd_view(const std::vector<std::string>& argv) {
     SuperpointDetector<UniformWeights> detector = pipeline ? pipeline->detector() : SuperpointDetector<UniformWeights>{};
     detector.sizes = {*std::max_element(detector.sizes.begin(), detector.sizes.end())};
     const PreprocessResult dense = sampler(source.xyz, options.seed);  // the pipeline's subset seed
-    if (dense.voxels < static_cast<Eigen::Index>(options.min_points) ||
+    if (dense.voxels < static_cast<Eigen::Index>(options.input.min_points) ||
         static_cast<Eigen::Index>(detector.sizes[0]) > dense.points.cols()) {
       scene.correspondence_note = "no correspondences: the source has only " + std::to_string(dense.voxels) +
                                   " distinct points after the voxel grid";

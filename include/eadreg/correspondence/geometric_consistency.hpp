@@ -4,7 +4,7 @@
 // wrong ones rarely do. The default preset runs it between the coarse
 // predictor (eq. 6-8) and the weighted solver (eq. 9) so that a handful of
 // gross outliers cannot drag the least-squares answer; the `paper` preset
-// turns it off (PipelineOptions::use_consistency).
+// turns it off (PipelineOptions::coarse.use_consistency).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>

@@ -44,7 +44,7 @@ struct CloudFeatures {
   Points3f refinement_normals;          ///< the target's, for the dense refinement; set by the pipeline
   Eigen::Vector2d weak_direction{1.0, 0.0};  ///< least_constrained_direction() of refinement_normals
   CloudDegeneracy degeneracy;           ///< when degenerate, no levels are computed
-  std::string scene_too_small;          ///< why the cloud spans too small a scene (PipelineOptions::min_scene_std_m); empty if it does not
+  std::string scene_too_small;          ///< why the cloud spans too small a scene (PipelineOptions::input.min_scene_std_m); empty if it does not
   double preprocess_ms = 0, detector_ms = 0, descriptor_ms = 0;
 };
 
@@ -55,7 +55,7 @@ struct CloudFeatures {
 struct Frame {
   CloudFeatures features;  ///< in the frame's local coordinates (input minus `origin`)
   /// The input-frame point that is the local origin: the cloud's centroid
-  /// when it is farther than PipelineOptions::recentre_beyond_m from the
+  /// when it is farther than PipelineOptions::input.recentre_beyond_m from the
   /// origin (UTM coordinates), else zero (sensor-frame scans are not shifted).
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
   bool levels_ready = false;   ///< superpoints and descriptors computed (or not needed: too few points, degenerate, scene too small)

@@ -44,57 +44,10 @@
 
 namespace eadreg {
 
-/// Run-time settings. Zero for a count means "as the model was trained".
-struct PipelineOptions {
-  std::vector<std::size_t> levels;  ///< superpoints per level, coarse first; empty = the model's
-  std::vector<float> descriptor_radii{1.2f};  ///< FPFH radius per level, coarse first; the last repeats (m)
-  int coarse_k = 0;          ///< K of the coarse candidates (eq. 6)
-  int fine_k = 0;            ///< K of the fine candidates (eq. 11)
-  int sampling_steps = 0;    ///< S, DDIM steps per fine level
-  int gmm_components = 8;    ///< J (eq. 1)
-  bool use_gmm = true;       ///< false: the paper's "w/o GMM"
-  bool only_coarse = false;  ///< true: the paper's "only coarse"
-  bool mask_ground = true;   ///< keep ground superpoints out of coarse matching (not in the paper)
-  GroundMaskOptions ground{};
-  bool use_consistency = true;   ///< pairwise-consistency gate before eq. 9 (not in the paper)
-  bool dense_refinement = true;  ///< point-to-plane ICP after the fine stage (not in the paper)
-  FineState fine_state = FineState::denoised;  ///< zero / fresh_noise: ablations that blind F_f to C_t
-  /// The final check when dense_refinement is off (solver/superpoint_verifier.hpp).
-  SuperpointVerifierOptions superpoint_check{};
-  /// Target normals for the dense refinement: the 48 nearest within 3 m.
-  /// Dense scans find them within ~1 m; on sparse VLP-16 rings fewer (or
-  /// closer) neighbours lie mostly on one ring, the ground normals tilt, and
-  /// roll and pitch erred by 0.3-0.5 degrees (32 within 3 m: 0.30, 48: 0.07 on
-  /// the simulated validation VLP-16 sequence; KITTI unchanged).
-  NormalOptions dense_normals{Neighbourhood{3.0f, 48}};
-  std::uint64_t seed = 0;    ///< subsets and the DDIM noise
-  int threads = 1;           ///< > 1 with OpenMP: the two clouds, and the refinement normals, in parallel; same result
-  std::size_t min_points = 100;       ///< distinct points after the voxel grid, per cloud
-  /// The final check after the dense refinement (solver/dense_verifier.hpp;
-  /// its thresholds: docs/result.md).
-  DenseVerifierOptions dense_check{};
-  /// Correspondences agreeing with a coarse answer. 4, the fewest a clique
-  /// may have: the final check decides, and rejected every wrong answer that
-  /// 4 or 5 let through on the simulated validation set (OS1-128 parking
-  /// recall 95% -> 97.5%; 6 before).
-  int min_consistent = 4;
-  /// Coarse answers: up to `coarse_cliques` consistency cliques (each next
-  /// one among the candidates earlier ones leave), ranked by answer_support()
-  /// of the fine superpoints within `coarse_support_gate_m` when the dense
-  /// refinement is on (clique order otherwise); the first `coarse_hypotheses`
-  /// are refined in turn until one passes the final check. On simulated
-  /// VLP-16 rural scans the largest cliques can be ring patterns: on the 7
-  /// pairs that 3 cliques in size order missed, the true motion was clique
-  /// 3-7 of 12, and ranked first (docs/pipeline.md).
-  int coarse_cliques = 12;
-  int coarse_hypotheses = 3;
-  double coarse_support_gate_m = 2.0;
-  /// When no coarse answer passes the final check with the model's K, the
-  /// coarse stage runs once more with this many candidates per superpoint
-  /// (0 or <= K: never). It rescued the two simulated OS1-128 parking pairs
-  /// that K = 8 left with fewer than 4 consistent matches.
-  int retry_coarse_k = 16;
-  DegeneracyOptions degeneracy{};     ///< shape and normal tests on each preprocessed cloud
+/// Checks of each input cloud before any stage (docs/robustness.md).
+struct InputOptions {
+  std::size_t min_points = 100;  ///< distinct points after the voxel grid, per cloud
+  DegeneracyOptions degeneracy{};  ///< shape and normal tests on each preprocessed cloud
   /// When the target's centroid is farther than this from the origin (m),
   /// both clouds are shifted by it in double before the float stages (local
   /// map or UTM frames) and the answer is shifted back. The refinement's
@@ -108,6 +61,79 @@ struct PipelineOptions {
   /// (>= 11.6 m); scenes of <= 3.6 m gave wrong answers that passed every
   /// final check (docs/robustness.md). 0 disables.
   double min_scene_std_m = 6.0;
+};
+
+/// The GMM stage (eq. 1-2) and the ground mask after it.
+struct GmmStageOptions {
+  bool enabled = true;     ///< false: the paper's "w/o GMM"
+  int components = 8;      ///< J (eq. 1)
+  bool mask_ground = true;  ///< keep ground superpoints out of coarse matching (not in the paper)
+  GroundMaskOptions ground{};
+};
+
+/// The coarse stage (eq. 3-9) and the answers it hands on.
+struct CoarseStageOptions {
+  int k = 0;                    ///< K of the coarse candidates (eq. 6)
+  bool use_consistency = true;  ///< pairwise-consistency gate before eq. 9 (not in the paper)
+  /// Correspondences agreeing with a coarse answer. 4, the fewest a clique
+  /// may have: the final check decides, and rejected every wrong answer that
+  /// 4 or 5 let through on the simulated validation set (OS1-128 parking
+  /// recall 95% -> 97.5%; 6 before).
+  int min_consistent = 4;
+  /// Coarse answers: up to `cliques` consistency cliques (each next one
+  /// among the candidates earlier ones leave), ranked by answer_support() of
+  /// the fine superpoints within `support_gate_m` when the dense refinement
+  /// is on (clique order otherwise); the first `hypotheses` are refined in
+  /// turn until one passes the final check. On simulated VLP-16 rural scans
+  /// the largest cliques can be ring patterns: on the 7 pairs that 3 cliques
+  /// in size order missed, the true motion was clique 3-7 of 12, and ranked
+  /// first (docs/pipeline.md).
+  int cliques = 12;
+  int hypotheses = 3;
+  double support_gate_m = 2.0;
+  /// When no coarse answer passes the final check with the model's K, the
+  /// coarse stage runs once more with this many candidates per superpoint
+  /// (0 or <= K: never). It rescued the two simulated OS1-128 parking pairs
+  /// that K = 8 left with fewer than 4 consistent matches.
+  int retry_k = 16;
+};
+
+/// The fine stage (eq. 10-15, Algorithm 1).
+struct FineStageOptions {
+  bool enabled = true;     ///< false: the paper's "only coarse"
+  int k = 0;               ///< K of the fine candidates (eq. 11)
+  int sampling_steps = 0;  ///< S, DDIM steps per fine level
+  FineState state = FineState::denoised;  ///< zero / fresh_noise: ablations that blind F_f to C_t
+};
+
+/// The dense refinement and its final check (not in the paper).
+struct DenseStageOptions {
+  bool enabled = true;  ///< point-to-plane ICP after the fine stage
+  /// Target normals: the 48 nearest within 3 m. Dense scans find them
+  /// within ~1 m; on sparse VLP-16 rings fewer (or closer) neighbours lie
+  /// mostly on one ring, the ground normals tilt, and roll and pitch erred by
+  /// 0.3-0.5 degrees (32 within 3 m: 0.30, 48: 0.07 on the simulated
+  /// validation VLP-16 sequence; KITTI unchanged).
+  NormalOptions normals{Neighbourhood{3.0f, 48}};
+  /// The final check after the refinement (solver/dense_verifier.hpp; its
+  /// thresholds: docs/result.md).
+  DenseVerifierOptions check{};
+};
+
+/// Run-time settings, one group per stage. Zero for a count means "as the
+/// model was trained".
+struct PipelineOptions {
+  std::vector<std::size_t> levels;  ///< superpoints per level, coarse first; empty = the model's
+  std::vector<float> descriptor_radii{1.2f};  ///< FPFH radius per level, coarse first; the last repeats (m)
+  InputOptions input{};
+  GmmStageOptions gmm{};
+  CoarseStageOptions coarse{};
+  FineStageOptions fine{};
+  DenseStageOptions dense{};
+  /// The final check when the dense refinement is off (solver/superpoint_verifier.hpp).
+  SuperpointVerifierOptions superpoint_check{};
+  std::uint64_t seed = 0;  ///< subsets and the DDIM noise
+  int threads = 1;         ///< > 1 with OpenMP: the two clouds, and the refinement normals, in parallel; same result
 };
 
 // LevelFeatures, CloudFeatures and Frame: pipeline/frame.hpp.
@@ -145,11 +171,11 @@ struct has_compute_levels<T, std::void_t<decltype(std::declval<const T&>().compu
 }  // namespace detail
 
 /// Empty when `points` spans a scene the pipeline is made for, else why not
-/// (the scene-scale check of PipelineOptions::min_scene_std_m). Clouds of
+/// (the scene-scale check of PipelineOptions::input.min_scene_std_m). Clouds of
 /// fewer than min_points points, or narrower than 0.1 m in every direction
 /// (one voxel), are left to the voxel-count check.
 inline std::string scene_too_small(const Points3f& cloud, const PipelineOptions& options) {
-  if (options.min_scene_std_m <= 0.0 || cloud.cols() < static_cast<Eigen::Index>(options.min_points)) return "";
+  if (options.input.min_scene_std_m <= 0.0 || cloud.cols() < static_cast<Eigen::Index>(options.input.min_points)) return "";
   // Two streaming passes: a whole-cloud matrix product with copies took ~30 ms per KITTI scan.
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   for (Eigen::Index i = 0; i < cloud.cols(); ++i) sum += cloud.col(i).cast<double>();
@@ -164,13 +190,13 @@ inline std::string scene_too_small(const Points3f& cloud, const PipelineOptions&
                                         .eigenvalues()
                                         .cwiseMax(0.0);  // ascending
   const double largest = std::sqrt(variances(2));
-  if (largest >= options.min_scene_std_m || largest < 0.1) return "";
-  char text[256];
+  if (largest >= options.input.min_scene_std_m || largest < 0.1) return "";
+  char text[512];
   std::snprintf(text, sizeof text,
                 "spans too small a scene for this pipeline: standard deviations %.2f, %.2f, %.2f m along its "
-                "principal axes, the largest must reach %.2f m (PipelineOptions::min_scene_std_m); its gates and "
+                "principal axes, the largest must reach %.2f m (PipelineOptions::input.min_scene_std_m); its gates and "
                 "model are made for outdoor scans (indoor scenes are not supported)",
-                largest, std::sqrt(variances(1)), std::sqrt(variances(0)), options.min_scene_std_m);
+                largest, std::sqrt(variances(1)), std::sqrt(variances(0)), options.input.min_scene_std_m);
   return text;
 }
 
@@ -187,11 +213,11 @@ CloudFeatures preprocess_cloud(const Points3f& raw, std::uint64_t seed, const Sa
   f.dense = std::move(pre.points);
   f.voxels = pre.voxels;
   f.dense_tree = std::make_unique<KdTree3f>(f.dense);
-  if (f.voxels < static_cast<Eigen::Index>(options.min_points)) {
+  if (f.voxels < static_cast<Eigen::Index>(options.input.min_points)) {
     f.preprocess_ms = detail::elapsed_ms(t0);
     return f;
   }
-  f.degeneracy = check_degeneracy(*f.dense_tree, options.degeneracy);
+  f.degeneracy = check_degeneracy(*f.dense_tree, options.input.degeneracy);
   f.preprocess_ms = detail::elapsed_ms(t0);
   return f;
 }
@@ -234,7 +260,7 @@ void describe_levels_classical(CloudFeatures& f, const Detector& detector, const
 template <class Detector, class Descriptor>
 void describe_levels(CloudFeatures& f, const Detector& detector, const Descriptor& descriptor,
                      const PipelineOptions& options) {
-  if (f.voxels < static_cast<Eigen::Index>(options.min_points) || f.degeneracy.degenerate) return;
+  if (f.voxels < static_cast<Eigen::Index>(options.input.min_points) || f.degeneracy.degenerate) return;
   if constexpr (detail::has_detect_and_describe<Descriptor>::value) {
     // A learned backbone detects its superpoints from its own σ (features/learned_backbone.hpp).
     DetectedLevels d = descriptor.detect_and_describe(f.dense, *f.dense_tree, detector.sizes);
@@ -315,7 +341,7 @@ class Pipeline {
     require_finite_cloud(input.cast<float>(), 1, "describe_frame");
     validate_options();
     Eigen::Vector3d origin = input.rowwise().mean();
-    if (origin.norm() <= options.recentre_beyond_m) origin.setZero();
+    if (origin.norm() <= options.input.recentre_beyond_m) origin.setZero();
     return describe_local(static_cast<Points3f>((input.colwise() - origin).cast<float>()), origin);
   }
 
@@ -325,7 +351,7 @@ class Pipeline {
   void complete_frame(Frame& frame) const {
     require_frame(frame, "complete_frame");
     ensure_levels(frame);
-    if (options.dense_refinement) ensure_normals(frame);
+    if (options.dense.enabled) ensure_normals(frame);
   }
 
   /// Registers two described frames with the global stages; the answer is
@@ -359,7 +385,7 @@ class Pipeline {
     validate_options();
     // Both clouds shift by the target's centroid (docs/pipeline.md).
     Eigen::Vector3d offset = target_input.rowwise().mean();
-    if (offset.norm() <= options.recentre_beyond_m) offset.setZero();
+    if (offset.norm() <= options.input.recentre_beyond_m) offset.setZero();
     const Points3f source_points = (source_input.colwise() - offset).cast<float>();
     const Points3f target_points = (target_input.colwise() - offset).cast<float>();
     const auto start = std::chrono::steady_clock::now();
@@ -418,7 +444,7 @@ class Pipeline {
   void ensure_normals(Frame& f) const {
     if (f.normals_ready) return;
     const auto start = std::chrono::steady_clock::now();
-    f.features.refinement_normals = estimate_normals(*f.features.dense_tree, options.dense_normals, options.threads);
+    f.features.refinement_normals = estimate_normals(*f.features.dense_tree, options.dense.normals, options.threads);
     f.features.weak_direction = least_constrained_direction(f.features.refinement_normals);
     f.normals_ready = true;
     f.lazy_ms += detail::elapsed_ms(start);
@@ -490,7 +516,7 @@ class Pipeline {
     double fine_ms = 0.0, dense_ms = 0.0;
     r.T_coarse = guess;
     r.T_target_source = guess;
-    if (options.dense_refinement) {
+    if (options.dense.enabled) {
       ensure_normals(target);
       dense_refine_and_verify(r, source.features, target.features, dense_ms);
     } else {
@@ -521,11 +547,11 @@ class Pipeline {
     r.source_points = static_cast<int>(src.voxels);
     r.target_points = static_cast<int>(tgt.voxels);
     r.stage_times.push_back({"preprocess", src.preprocess_ms + tgt.preprocess_ms});
-    const auto min_points = static_cast<Eigen::Index>(options.min_points);
+    const auto min_points = static_cast<Eigen::Index>(options.input.min_points);
     if (src.voxels < min_points || tgt.voxels < min_points) {
       r.status = Status::too_few_points;
       r.message = "after the voxel grid the source has " + std::to_string(src.voxels) + " and the target " +
-                  std::to_string(tgt.voxels) + " distinct points; at least " + std::to_string(options.min_points) +
+                  std::to_string(tgt.voxels) + " distinct points; at least " + std::to_string(options.input.min_points) +
                   " are needed";
       return finish(r, start);
     }
@@ -561,16 +587,16 @@ class Pipeline {
     const LevelFeatures& tc = tgt.levels.front();
     std::vector<bool> source_mask(static_cast<std::size_t>(sc.points.cols()), true);
     std::vector<bool> target_mask(static_cast<std::size_t>(tc.points.cols()), true);
-    if (options.use_gmm) {
+    if (options.gmm.enabled) {
       OutlierFilter filter = outlier_filter;
-      if constexpr (detail::has_gmm_fitter<OutlierFilter>::value) filter.fitter.options.components = options.gmm_components;
+      if constexpr (detail::has_gmm_fitter<OutlierFilter>::value) filter.fitter.options.components = options.gmm.components;
       OutlierFilterResult kept = filter.filter(sc.points, tc.points);
       source_mask = std::move(kept.source_mask);
       target_mask = std::move(kept.target_mask);
     }
-    if (options.mask_ground) {
-      const std::vector<bool> source_ground = ground_superpoints(*src.dense_tree, sc.points, descriptor.normals, options.ground);
-      const std::vector<bool> target_ground = ground_superpoints(*tgt.dense_tree, tc.points, descriptor.normals, options.ground);
+    if (options.gmm.mask_ground) {
+      const std::vector<bool> source_ground = ground_superpoints(*src.dense_tree, sc.points, descriptor.normals, options.gmm.ground);
+      const std::vector<bool> target_ground = ground_superpoints(*tgt.dense_tree, tc.points, descriptor.normals, options.gmm.ground);
       r.source_ground = count(source_ground);
       r.target_ground = count(target_ground);
       for (std::size_t i = 0; i < source_mask.size(); ++i) source_mask[i] = source_mask[i] && !source_ground[i];
@@ -582,7 +608,7 @@ class Pipeline {
     r.target_filtered = static_cast<int>(target_mask.size()) - r.target_kept;
     r.stage_times.push_back({"gmm_filter", detail::elapsed_ms(t)});
 
-    const int coarse_k = options.coarse_k > 0 ? options.coarse_k : model_->hyper().coarse_k;
+    const int coarse_k = options.coarse.k > 0 ? options.coarse.k : model_->hyper().coarse_k;
     if (r.source_kept < 3 || r.target_kept < coarse_k) {
       r.status = Status::too_few_points;
       r.message = "the outlier filter kept " + std::to_string(r.source_kept) + " source and " +
@@ -592,11 +618,11 @@ class Pipeline {
     // The coarse stage with the model's K; when no answer passes the final
     // check, once more with retry_coarse_k candidates per superpoint.
     std::vector<int> ks{coarse_k};
-    if (options.use_consistency && options.retry_coarse_k > coarse_k && r.target_kept >= options.retry_coarse_k) {
-      ks.push_back(options.retry_coarse_k);
+    if (options.coarse.use_consistency && options.coarse.retry_k > coarse_k && r.target_kept >= options.coarse.retry_k) {
+      ks.push_back(options.coarse.retry_k);
     }
     double coarse_ms = 0.0, fine_ms = 0.0, dense_ms = 0.0;
-    if (options.dense_refinement) {
+    if (options.dense.enabled) {
       // Once per target frame: every coarse answer tried refines against the same target.
       t = clock::now();
       ensure_normals(target_frame);
@@ -611,7 +637,7 @@ class Pipeline {
     }
     best.stage_times.push_back({"coarse", coarse_ms});
     best.stage_times.push_back({"fine", fine_ms});
-    best.stage_times.push_back({options.dense_refinement ? "dense_refine" : "verify", dense_ms});
+    best.stage_times.push_back({options.dense.enabled ? "dense_refine" : "verify", dense_ms});
     return finish(best, start);
   }
 
@@ -630,22 +656,22 @@ class Pipeline {
                                                       static_cast<std::size_t>(coarse_k), model_->coarse());
     r.coarse_confidence = coarse.net.confidence.mean();
     std::vector<Transform> coarse_answers;
-    if (options.use_consistency) {
+    if (options.coarse.use_consistency) {
       const std::vector<ConsistencyResult> found =
-          consistency.hypotheses(candidate_correspondences(coarse, tc), options.coarse_cliques);
+          consistency.hypotheses(candidate_correspondences(coarse, tc), options.coarse.cliques);
       for (const ConsistencyResult& h : found) {
-        if (h.inliers >= options.min_consistent) coarse_answers.push_back(h.T_target_source);
+        if (h.inliers >= options.coarse.min_consistent) coarse_answers.push_back(h.T_target_source);
       }
       if (coarse_answers.empty()) {
         r.status = Status::low_confidence;
-        r.message = "no coarse answer is supported by " + std::to_string(options.min_consistent) +
+        r.message = "no coarse answer is supported by " + std::to_string(options.coarse.min_consistent) +
                     " mutually consistent correspondences";
         coarse_ms += detail::elapsed_ms(t);
         return r;
       }
-      if (options.dense_refinement) rank_by_support(coarse_answers, src.levels.back().points, tgt);
-      if (coarse_answers.size() > static_cast<std::size_t>(options.coarse_hypotheses)) {
-        coarse_answers.resize(static_cast<std::size_t>(options.coarse_hypotheses));
+      if (options.dense.enabled) rank_by_support(coarse_answers, src.levels.back().points, tgt);
+      if (coarse_answers.size() > static_cast<std::size_t>(options.coarse.hypotheses)) {
+        coarse_answers.resize(static_cast<std::size_t>(options.coarse.hypotheses));
       }
     } else {
       const WeightedKabschResult solved = weighted_kabsch(coarse.source_points, coarse.fused_points,
@@ -679,16 +705,16 @@ class Pipeline {
     using clock = std::chrono::steady_clock;
     auto t = clock::now();
     r.T_target_source = r.T_coarse;
-    if (!options.only_coarse) {
+    if (options.fine.enabled) {
       const auto& h = model_->hyper();
       const DdimScheduler scheduler(h.training_steps, noise_schedule_from_string(h.noise_schedule));
       FineStepSettings settings;
-      settings.K = options.fine_k > 0 ? options.fine_k : h.fine_k;
-      settings.sampling_steps = options.sampling_steps > 0 ? options.sampling_steps : h.sampling_steps;
+      settings.K = options.fine.k > 0 ? options.fine.k : h.fine_k;
+      settings.sampling_steps = options.fine.sampling_steps > 0 ? options.fine.sampling_steps : h.sampling_steps;
       settings.eta = h.ddim_eta;
       settings.time_embedding_dim = h.time_embedding_dim;
       settings.logit_scale = static_cast<float>(h.fine_logit_scale);
-      settings.state = options.fine_state;
+      settings.state = options.fine.state;
       std::mt19937_64 rng(options.seed);
       for (std::size_t l = 1; l < src.levels.size(); ++l) {
         const KdTree3f target_tree(tgt.levels[l].points);
@@ -717,9 +743,9 @@ class Pipeline {
                                double& dense_ms) const {
     using clock = std::chrono::steady_clock;
     const auto t = clock::now();
-    if (!options.dense_refinement) {
+    if (!options.dense.enabled) {
       // Without the dense refinement the fine superpoints are checked instead.
-      const double confidence = options.only_coarse ? r.coarse_confidence : r.fine_confidence;
+      const double confidence = options.fine.enabled ? r.fine_confidence : r.coarse_confidence;
       // Thresholds the caller left negative come from the model's calibration.
       SuperpointVerifierOptions thresholds = options.superpoint_check;
       const auto& h = model_->hyper();
@@ -741,7 +767,7 @@ class Pipeline {
     // Dense refinement on the preprocessed clouds (default preset only), then its verifier.
     const PointToPlaneIcpResult icp =
         dense_refiner.refine(src.dense, *tgt.dense_tree, tgt.refinement_normals, r.T_target_source);
-    const DenseCheck check = DenseVerifier{options.dense_check}.check(icp, src.dense, *tgt.dense_tree,
+    const DenseCheck check = DenseVerifier{options.dense.check}.check(icp, src.dense, *tgt.dense_tree,
                                                                       tgt.refinement_normals, tgt.weak_direction);
     dense_ms += detail::elapsed_ms(t);
     r.T_target_source = icp.T_target_source;
@@ -767,7 +793,7 @@ class Pipeline {
     std::vector<std::pair<double, double>> key;
     for (const Transform& T : answers) {
       const AnswerSupport s = answer_support(source_superpoints, T, *tgt.dense_tree, tgt.refinement_normals,
-                                             tgt.weak_direction, options.coarse_support_gate_m);
+                                             tgt.weak_direction, options.coarse.support_gate_m);
       key.emplace_back(s.structure * s.weak_direction, s.structure);
     }
     std::vector<std::size_t> order(answers.size());
@@ -817,17 +843,17 @@ class Pipeline {
     for (float radius : options.descriptor_radii) {
       if (!(radius > 0.0f)) throw invalid_argument("Pipeline: descriptor radii must be > 0");
     }
-    if (options.coarse_k < 0 || options.fine_k < 0 || options.sampling_steps < 0) {
+    if (options.coarse.k < 0 || options.fine.k < 0 || options.fine.sampling_steps < 0) {
       throw invalid_argument("Pipeline: K and S must be >= 0 (0 = the model's)");
     }
-    if (options.gmm_components < 1) throw invalid_argument("Pipeline: J must be >= 1");
-    if (options.coarse_cliques < 1) throw invalid_argument("Pipeline: coarse_cliques must be >= 1");
-    if (options.coarse_hypotheses < 1) throw invalid_argument("Pipeline: coarse_hypotheses must be >= 1");
-    if (!(options.coarse_support_gate_m > 0.0)) throw invalid_argument("Pipeline: coarse_support_gate_m must be > 0");
-    if (options.retry_coarse_k < 0) throw invalid_argument("Pipeline: retry_coarse_k must be >= 0");
-    DenseVerifier{options.dense_check}.validate();
-    if (!(options.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: recentre_beyond_m must be >= 0");
-    if (!(options.min_scene_std_m >= 0.0)) throw invalid_argument("Pipeline: min_scene_std_m must be >= 0");
+    if (options.gmm.components < 1) throw invalid_argument("Pipeline: J must be >= 1");
+    if (options.coarse.cliques < 1) throw invalid_argument("Pipeline: coarse.cliques must be >= 1");
+    if (options.coarse.hypotheses < 1) throw invalid_argument("Pipeline: coarse.hypotheses must be >= 1");
+    if (!(options.coarse.support_gate_m > 0.0)) throw invalid_argument("Pipeline: coarse.support_gate_m must be > 0");
+    if (options.coarse.retry_k < 0) throw invalid_argument("Pipeline: coarse.retry_k must be >= 0");
+    DenseVerifier{options.dense.check}.validate();
+    if (!(options.input.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: input.recentre_beyond_m must be >= 0");
+    if (!(options.input.min_scene_std_m >= 0.0)) throw invalid_argument("Pipeline: input.min_scene_std_m must be >= 0");
     validate_levels();
   }
 
@@ -839,9 +865,9 @@ class Pipeline {
     std::size_t dense = 0;
     if constexpr (detail::has_point_count<Sampler>::value) dense = sampler.point_count;
     const auto& h = model_->hyper();
-    const std::size_t coarse_k = static_cast<std::size_t>(options.coarse_k > 0 ? options.coarse_k : h.coarse_k);
-    const std::size_t fine_k = static_cast<std::size_t>(options.fine_k > 0 ? options.fine_k : h.fine_k);
-    const std::size_t gmm = options.use_gmm ? static_cast<std::size_t>(options.gmm_components) : 0;
+    const std::size_t coarse_k = static_cast<std::size_t>(options.coarse.k > 0 ? options.coarse.k : h.coarse_k);
+    const std::size_t fine_k = static_cast<std::size_t>(options.fine.k > 0 ? options.fine.k : h.fine_k);
+    const std::size_t gmm = options.gmm.enabled ? static_cast<std::size_t>(options.gmm.components) : 0;
     for (std::size_t l = 0; l < sizes.size(); ++l) {
       const std::string which = "Pipeline: levels: level " + std::to_string(l) + " (" +
                                 (l == 0 ? std::string("coarse") : std::string("fine")) + ") has " +

@@ -25,9 +25,9 @@ inline PipelineOptions kitti() {
 inline PipelineOptions paper() {
   PipelineOptions o;
   o.descriptor_radii = {2.0f};
-  o.use_consistency = false;
-  o.dense_refinement = false;
-  o.mask_ground = false;
+  o.coarse.use_consistency = false;
+  o.dense.enabled = false;
+  o.gmm.mask_ground = false;
   return o;
 }
 

@@ -54,7 +54,7 @@ struct RegistrationResult {
   Transform T_target_source = Transform::Identity();  ///< final answer
   Transform T_coarse = Transform::Identity();         ///< after the coarse stage (eq. 9)
   std::vector<Transform> T_fine_steps;                ///< accumulated transform after each DDIM step (eq. 15)
-  int coarse_k = 0;                ///< K of the coarse candidates the result came from (PipelineOptions::retry_coarse_k)
+  int coarse_k = 0;                ///< K of the coarse candidates the result came from (PipelineOptions::coarse.retry_k)
   int coarse_hypothesis = 0;       ///< which coarse answer, best supported first, the result started from
   RegistrationPath path = RegistrationPath::global;  ///< prior: answered by the refinement from the guess
   std::string prior_message;       ///< why the guess was not accepted ("" without a guess or when path == prior)
@@ -79,7 +79,7 @@ struct RegistrationResult {
   int target_kept = 0;
   int source_filtered = 0;         ///< coarse superpoints removed by the outlier filter or the ground mask
   int target_filtered = 0;
-  int source_ground = 0;           ///< coarse superpoints on the ground (PipelineOptions::mask_ground)
+  int source_ground = 0;           ///< coarse superpoints on the ground (PipelineOptions::gmm.mask_ground)
   int target_ground = 0;
 
   std::vector<StageTime> stage_times;  ///< in pipeline order
