@@ -263,6 +263,11 @@ const std::vector<OptionSetter>& option_setters() {
              static_cast<std::size_t>(integer_option("icp_normal_neighbours", v, 3, 4096));
        },
        [](const O& o) { return py::cast(o.dense.normals.neighbourhood.max_neighbours); }},
+      {"icp_target_points",
+       [](O& o, py::handle v) {
+         o.dense.max_target_points = static_cast<std::size_t>(integer_option("icp_target_points", v, 0, 1LL << 30));
+       },
+       [](const O& o) { return py::cast(o.dense.max_target_points); }},
   };
   return setters;
 }

@@ -179,3 +179,36 @@ TEST_CASE("odometry over a short simulated sequence, with a kidnapped frame", "[
   CHECK(errors.pairs >= 4);
   CHECK(errors.pair_rte_max_m < 0.1);
 }
+
+TEST_CASE("the refinement's targets: an even stride of the target's dense points, normals from all of them", "[odometry]") {
+  const auto& pair = frontend_pair();
+  eadreg::PipelineOptions options = eadreg::presets::kitti();
+  options.dense.max_target_points = 4096;
+  const eadreg::Pipeline<> pipeline(fixture(), options);
+  eadreg::Frame target = pipeline.describe_frame(pair.target.xyz);
+  pipeline.complete_frame(target);
+  const eadreg::CloudFeatures& f = target.features;
+  const Eigen::Index n = f.dense_tree->size();
+  REQUIRE(n == 16384);
+  const eadreg::KdTree3f& targets = f.refinement_tree();
+  REQUIRE(targets.size() == 4096);
+  REQUIRE(f.refinement_normals.cols() == 4096);
+  for (Eigen::Index i = 0; i < targets.size(); i += 511) CHECK(targets.points().col(i) == f.dense.col(i * 4));
+  // Each normal is the one of the whole dense cloud at that point.
+  const eadreg::Points3f all = eadreg::estimate_normals(*f.dense_tree, options.dense.normals);
+  for (Eigen::Index i = 0; i < targets.size(); ++i) REQUIRE(f.refinement_normals.col(i) == all.col(i * 4));
+
+  // 0 keeps every point (the tree is the dense one); the answers stay close.
+  options.dense.max_target_points = 0;
+  const eadreg::Pipeline<> all_targets(fixture(), options);
+  eadreg::Frame whole = all_targets.describe_frame(pair.target.xyz);
+  all_targets.complete_frame(whole);
+  CHECK(&whole.features.refinement_tree() == whole.features.dense_tree.get());
+  const eadreg::RegistrationResult thinned = pipeline.register_pair(pair.source.xyz, pair.target.xyz);
+  const eadreg::RegistrationResult dense = all_targets.register_pair(pair.source.xyz, pair.target.xyz);
+  REQUIRE(thinned.ok());
+  REQUIRE(dense.ok());
+  const eadreg::PairMetrics apart = eadreg::evaluate_pair(thinned.T_target_source, dense.T_target_source);
+  CHECK(apart.rte_m < 0.02);
+  CHECK(apart.rre_deg < 0.05);
+}

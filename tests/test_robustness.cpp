@@ -591,8 +591,13 @@ TEST_CASE("robustness: source equal to target", "[robustness]") {
 
 TEST_CASE("robustness: source equal to target gives the identity to 1e-6", "[robustness]") {
   // Both clouds use one subset seed, so they are preprocessed identically and
-  // every stage's fixpoint is the identity.
-  const RegistrationResult& r = self_result();
+  // every stage's fixpoint is the identity, when every dense point is a
+  // refinement target. (With the default even-stride half, the source points
+  // between the targets sit a little off their neighbours' planes: within
+  // 1 mm, the test above.)
+  eadreg::AlignOptions options = default_options();
+  options.pipeline.dense.max_target_points = 0;
+  const RegistrationResult r = eadreg::align(suburban_pair().source.xyz, suburban_pair().source.xyz, options);
   INFO("max |T - I| " << (r.T_target_source - Transform::Identity()).cwiseAbs().maxCoeff());
   CHECK((r.T_target_source - Transform::Identity()).cwiseAbs().maxCoeff() < 1e-6);
 }

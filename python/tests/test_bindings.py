@@ -240,6 +240,7 @@ def test_api(args):
     kitti, paper = eadreg.options("kitti"), eadreg.options("paper")
     assert kitti["levels"] == [1024, 1024] and paper["levels"] == []
     assert kitti["dense_refinement"] and not paper["dense_refinement"] and kitti["threads"] == 1
+    assert kitti["icp_target_points"] == 8192, kitti["icp_target_points"]
     for name in kitti:
         if name != "threads":
             eadreg.align(tiny, tiny, model=model, **{name: kitti[name]})  # accepted (too few points: fast)

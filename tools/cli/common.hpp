@@ -27,7 +27,7 @@ constexpr io::NonFinite kScanPolicy = io::NonFinite::drop_where_allowed;
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "min-consistent", "retry-K", "fine-state", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction"};
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "icp-target-points", "min-consistent", "retry-K", "fine-state", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction"};
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
@@ -148,6 +148,9 @@ inline PipelineOptions pipeline_options(const Args& args) {
   if (args.has("hypotheses")) o.coarse.hypotheses = static_cast<int>(args.integer("hypotheses", 3, 1, 64));
   if (args.has("support-gate")) o.coarse.support_gate_m = args.real("support-gate", 2.0, 0.01, 100.0);
   if (args.has("retry-K")) o.coarse.retry_k = static_cast<int>(args.integer("retry-K", 16, 0, 64));
+  if (args.has("icp-target-points")) {
+    o.dense.max_target_points = static_cast<std::size_t>(args.integer("icp-target-points", 8192, 0, 1LL << 30));
+  }
   if (args.has("fine-state")) {
     const std::string state = args.get("fine-state", "real");
     if (state != "real" && state != "zero" && state != "noise") {

@@ -53,6 +53,7 @@ const char* kPipelineUsage =
     "                  --radius R (FPFH, m; slow beyond 5) --only-coarse --no-gmm --no-ground-mask --ground-band M\n"
     "                  --cliques N (coarse answers found) --hypotheses N (of them refined)\n"
     "                  --support-gate M (ranking them) --icp-normal-radius R --icp-normal-neighbours N\n"
+    "                  --icp-target-points N (refinement targets, an even stride; 0: all)\n"
     "                  --min-consistent N --retry-K n (0: no retry) --seed S\n"
     "                  --fine-state real|zero|noise (what F_f sees as C_t; zero/noise are ablations)\n"
     "                  --verify-confidence C --verify-inliers R --verify-structure R --verify-weak R\n"

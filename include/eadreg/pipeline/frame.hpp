@@ -41,8 +41,13 @@ struct CloudFeatures {
   Eigen::Index voxels = 0;
   std::vector<LevelFeatures> levels;    ///< coarse first
   std::unique_ptr<KdTree3f> dense_tree;
-  Points3f refinement_normals;          ///< the target's, for the dense refinement; set by the pipeline
+  /// The target points of the dense refinement and its checks when they are
+  /// a subset of `dense` (DenseStageOptions::max_target_points); null when
+  /// they are all of it. Set by the pipeline, as the two fields below.
+  std::unique_ptr<KdTree3f> refinement_subset_tree;
+  Points3f refinement_normals;          ///< one per refinement target point (refinement_tree())
   Eigen::Vector2d weak_direction{1.0, 0.0};  ///< least_constrained_direction() of refinement_normals
+  const KdTree3f& refinement_tree() const { return refinement_subset_tree ? *refinement_subset_tree : *dense_tree; }
   CloudDegeneracy degeneracy;           ///< when degenerate, no levels are computed
   std::string scene_too_small;          ///< why the cloud spans too small a scene (PipelineOptions::input.min_scene_std_m); empty if it does not
   double preprocess_ms = 0, detector_ms = 0, descriptor_ms = 0;

@@ -115,6 +115,11 @@ struct DenseStageOptions {
   /// 0.3-0.5 degrees (32 within 3 m: 0.30, 48: 0.07 on the simulated
   /// validation VLP-16 sequence; KITTI unchanged).
   NormalOptions normals{Neighbourhood{3.0f, 48}};
+  /// Target points of the refinement and its checks: an even stride through
+  /// the target's dense cloud down to at most this many (0: all). Their
+  /// normals still come from every dense point, so only the point-to-plane
+  /// targets thin out; the normals are most of the refinement's time.
+  std::size_t max_target_points = 8192;
   /// The final check after the refinement (solver/dense_verifier.hpp; its
   /// thresholds: docs/result.md).
   DenseVerifierOptions check{};
@@ -444,7 +449,17 @@ class Pipeline {
   void ensure_normals(Frame& f) const {
     if (f.normals_ready) return;
     const auto start = std::chrono::steady_clock::now();
-    f.features.refinement_normals = estimate_normals(*f.features.dense_tree, options.dense.normals, options.threads);
+    const KdTree3f& dense_tree = *f.features.dense_tree;
+    const Eigen::Index n = dense_tree.size(), cap = static_cast<Eigen::Index>(options.dense.max_target_points);
+    const Eigen::Index stride = cap > 0 ? std::max<Eigen::Index>(1, n / cap) : 1;
+    if (stride > 1) {
+      Points3f subset(3, (n + stride - 1) / stride);
+      for (Eigen::Index i = 0; i < subset.cols(); ++i) subset.col(i) = dense_tree.points().col(i * stride);
+      f.features.refinement_normals = estimate_normals_at(dense_tree, subset, options.dense.normals, options.threads);
+      f.features.refinement_subset_tree = std::make_unique<KdTree3f>(std::move(subset));
+    } else {
+      f.features.refinement_normals = estimate_normals(dense_tree, options.dense.normals, options.threads);
+    }
     f.features.weak_direction = least_constrained_direction(f.features.refinement_normals);
     f.normals_ready = true;
     f.lazy_ms += detail::elapsed_ms(start);
@@ -766,8 +781,8 @@ class Pipeline {
     }
     // Dense refinement on the preprocessed clouds (default preset only), then its verifier.
     const PointToPlaneIcpResult icp =
-        dense_refiner.refine(src.dense, *tgt.dense_tree, tgt.refinement_normals, r.T_target_source);
-    const DenseCheck check = DenseVerifier{options.dense.check}.check(icp, src.dense, *tgt.dense_tree,
+        dense_refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, r.T_target_source);
+    const DenseCheck check = DenseVerifier{options.dense.check}.check(icp, src.dense, tgt.refinement_tree(),
                                                                       tgt.refinement_normals, tgt.weak_direction);
     dense_ms += detail::elapsed_ms(t);
     r.T_target_source = icp.T_target_source;
@@ -792,7 +807,7 @@ class Pipeline {
                        const CloudFeatures& tgt) const {
     std::vector<std::pair<double, double>> key;
     for (const Transform& T : answers) {
-      const AnswerSupport s = answer_support(source_superpoints, T, *tgt.dense_tree, tgt.refinement_normals,
+      const AnswerSupport s = answer_support(source_superpoints, T, tgt.refinement_tree(), tgt.refinement_normals,
                                              tgt.weak_direction, options.coarse.support_gate_m);
       key.emplace_back(s.structure * s.weak_direction, s.structure);
     }
