@@ -75,26 +75,20 @@ struct GmmStageOptions {
 struct CoarseStageOptions {
   int k = 0;                    ///< K of the coarse candidates (eq. 6)
   bool use_consistency = true;  ///< pairwise-consistency gate before eq. 9 (not in the paper)
-  /// Correspondences agreeing with a coarse answer. 4, the fewest a clique
-  /// may have: the final check decides, and rejected every wrong answer that
-  /// 4 or 5 let through on the simulated validation set (OS1-128 parking
-  /// recall 95% -> 97.5%; 6 before).
+  /// Correspondences agreeing with a coarse answer: 4, the fewest a clique
+  /// may have, because the final check decides (docs/pipeline.md).
   int min_consistent = 4;
   /// Coarse answers: up to `cliques` consistency cliques (each next one
   /// among the candidates earlier ones leave), ranked by answer_support() of
   /// the fine superpoints within `support_gate_m` when the dense refinement
   /// is on (clique order otherwise); the first `hypotheses` are refined in
-  /// turn until one passes the final check. On simulated VLP-16 rural scans
-  /// the largest cliques can be ring patterns: on the 7 pairs that 3 cliques
-  /// in size order missed, the true motion was clique 3-7 of 12, and ranked
-  /// first (docs/pipeline.md).
+  /// turn until one passes the final check (why: docs/pipeline.md).
   int cliques = 12;
   int hypotheses = 3;
   double support_gate_m = 2.0;
   /// When no coarse answer passes the final check with the model's K, the
   /// coarse stage runs once more with this many candidates per superpoint
-  /// (0 or <= K: never). It rescued the two simulated OS1-128 parking pairs
-  /// that K = 8 left with fewer than 4 consistent matches.
+  /// (0 or <= K: never).
   int retry_k = 16;
 };
 
@@ -109,16 +103,12 @@ struct FineStageOptions {
 /// The dense refinement and its final check (not in the paper).
 struct DenseStageOptions {
   bool enabled = true;  ///< point-to-plane ICP after the fine stage
-  /// Target normals: the 48 nearest within 3 m. Dense scans find them
-  /// within ~1 m; on sparse VLP-16 rings fewer (or closer) neighbours lie
-  /// mostly on one ring, the ground normals tilt, and roll and pitch erred by
-  /// 0.3-0.5 degrees (32 within 3 m: 0.30, 48: 0.07 on the simulated
-  /// validation VLP-16 sequence; KITTI unchanged).
+  /// Target normals: the 48 nearest within 3 m, enough to span several
+  /// sparse VLP-16 rings (docs/pipeline.md).
   NormalOptions normals{Neighbourhood{3.0f, 48}};
   /// Target points of the refinement and its checks: an even stride through
   /// the target's dense cloud down to at most this many (0: all). Their
-  /// normals still come from every dense point, so only the point-to-plane
-  /// targets thin out; the normals are most of the refinement's time.
+  /// normals still come from every dense point (docs/pipeline.md).
   std::size_t max_target_points = 8192;
   /// The final check after the refinement (solver/dense_verifier.hpp; its
   /// thresholds: docs/result.md).
