@@ -102,6 +102,8 @@ expect 2 "use either --kitti/--seq or --pairs/--scans, not both" eval --kitti "$
 expect 2 "missing required option --scans" eval --pairs "$pairs"
 expect 2 "--limit: expected a value in [0, 1073741824], found -1" eval --pairs "$pairs" --scans "$scans" --limit -1
 expect 2 "eval takes no positional argument" eval stray --pairs "$pairs" --scans "$scans"
+expect 2 "--vertical-angle-correction: expected a number in" eval --pairs "$pairs" --scans "$scans" --vertical-angle-correction 45
+expect 2 "--icp-target-points: expected an integer" register "$src" "$tgt" --icp-target-points many
 expect 2 "missing required option --out" view "$src" "$tgt" --T "$work/gt.txt"
 expect 2 "--out: expected a file name ending in .png or .svg" view "$src" "$tgt" --T "$work/gt.txt" --out "$work/v.jpg"
 expect 2 "view needs exactly two scans" view "$src" --out "$work/v.png"

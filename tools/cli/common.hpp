@@ -133,6 +133,8 @@ inline PipelineOptions pipeline_options(const Args& args) {
     throw usage_error("--preset: expected 'kitti' (default) or 'paper', found '" + preset + "'");
   }
   o.threads = static_cast<int>(args.integer("threads", 1, 1, 256));
+  // Read with each scan (read_scan), checked here before any scan is read.
+  if (args.has("vertical-angle-correction")) args.real("vertical-angle-correction", 0.0, -10.0, 10.0);
   o.coarse.k = static_cast<int>(args.integer("K", 0, 1, 64));
   o.fine.k = static_cast<int>(args.integer("fine-K", 0, 1, 64));
   o.fine.sampling_steps = static_cast<int>(args.integer("steps", 0, 1, 1000));
