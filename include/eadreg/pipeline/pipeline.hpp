@@ -34,6 +34,7 @@
 #include "eadreg/pipeline/model.hpp"
 #include "eadreg/pipeline/preprocess.hpp"
 #include "eadreg/pipeline/result.hpp"
+#include "eadreg/sampling/stride_subset.hpp"
 #include "eadreg/sampling/superpoints.hpp"
 #include "eadreg/search/kdtree.hpp"
 #include "eadreg/solver/point_to_plane_icp.hpp"
@@ -439,18 +440,11 @@ class Pipeline {
   void ensure_normals(Frame& f) const {
     if (f.normals_ready) return;
     const auto start = std::chrono::steady_clock::now();
-    const KdTree3f& dense_tree = *f.features.dense_tree;
-    const Eigen::Index n = dense_tree.size(), cap = static_cast<Eigen::Index>(options.dense.max_target_points);
-    const Eigen::Index stride = cap > 0 ? std::max<Eigen::Index>(1, n / cap) : 1;
-    if (stride > 1) {
-      Points3f subset(3, (n + stride - 1) / stride);
-      for (Eigen::Index i = 0; i < subset.cols(); ++i) subset.col(i) = dense_tree.points().col(i * stride);
-      f.features.refinement_normals = estimate_normals_at(dense_tree, subset, options.dense.normals, options.threads);
-      f.features.refinement_subset_tree = std::make_unique<KdTree3f>(std::move(subset));
-    } else {
-      f.features.refinement_normals = estimate_normals(dense_tree, options.dense.normals, options.threads);
-    }
-    f.features.weak_direction = least_constrained_direction(f.features.refinement_normals);
+    CloudFeatures& c = f.features;
+    const auto cap = static_cast<Eigen::Index>(options.dense.max_target_points);
+    if (cap > 0 && c.dense.cols() > cap) c.refinement_subset_tree = std::make_unique<KdTree3f>(stride_subset(c.dense, cap));
+    c.refinement_normals = estimate_normals_at(*c.dense_tree, c.refinement_tree().points(), options.dense.normals, options.threads);
+    c.weak_direction = least_constrained_direction(c.refinement_normals);
     f.normals_ready = true;
     f.lazy_ms += detail::elapsed_ms(start);
   }

@@ -26,6 +26,7 @@
 
 #include "eadreg/core/error.hpp"
 #include "eadreg/core/types.hpp"
+#include "eadreg/sampling/stride_subset.hpp"
 #include "eadreg/search/kdtree.hpp"
 #include "eadreg/solver/point_to_plane_icp.hpp"
 
@@ -135,8 +136,8 @@ class SymmetryCheck {
     SymmetryCheckResult result;
     if (!options.enabled) return result;
 
-    const Points3f sample = stride_sample(source, options.max_source_points);
-    const Points3f refine_sample = stride_sample(source, std::min(options.refine_source_points, options.max_source_points));
+    const Points3f sample = stride_subset(source, options.max_source_points);
+    const Points3f refine_sample = stride_subset(source, std::min(options.refine_source_points, options.max_source_points));
 
     // Axes: the vertical is the principal normal direction nearest the
     // target's z (floor and ceiling, or the ground); the wall normals are the
@@ -270,14 +271,6 @@ class SymmetryCheck {
     }
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov / static_cast<double>(std::max<Eigen::Index>(1, cloud.cols())));
     return std::sqrt(std::max(0.0, eig.eigenvalues()(1)));
-  }
-
-  static Points3f stride_sample(const Points3f& cloud, int max_points) {
-    const Eigen::Index n = cloud.cols();
-    if (n <= max_points) return cloud;
-    Points3f out(3, max_points);
-    for (Eigen::Index k = 0; k < max_points; ++k) out.col(k) = cloud.col(k * n / max_points);
-    return out;
   }
 
   bool same_pose(const Transform& a, const Transform& b) const {
