@@ -22,8 +22,11 @@ struct PointToPlaneIcpOptions {
   double max_correspondence_distance = 1.0;  ///< metres; pairs farther apart are ignored
   double final_correspondence_distance = 0.3;  ///< the gate shrinks geometrically to this
   double huber_delta = 0.05;                 ///< metres; robust kernel on the plane residual
-  double convergence_rotation = 1e-5;        ///< radians per iteration
-  double convergence_translation = 1e-4;     ///< metres per iteration
+  /// A step below both is converged: the gate jumps to its final value for
+  /// the last iteration (on every point), so a good start costs ~8
+  /// iterations instead of all of them (docs/pipeline.md).
+  double convergence_rotation = 1e-4;        ///< radians per iteration
+  double convergence_translation = 1e-3;     ///< metres per iteration
   /// Source points the iterations use (an even stride through the cloud; 0:
   /// all). The last iteration uses every point, so the ratios, the
   /// degeneracy test and the information describe the whole cloud.
@@ -161,8 +164,11 @@ class PointToPlaneIcp {
       gate = std::max(options.final_correspondence_distance, gate * shrink);
       const bool converged = angle < options.convergence_rotation && delta.tail<3>().norm() < options.convergence_translation;
       if (converged && last) break;
-      // Converged on the subset: one more iteration on every point.
-      if (converged) last = true;
+      // Converged on the subset: one more iteration, on every point at the final gate.
+      if (converged) {
+        last = true;
+        gate = options.final_correspondence_distance;
+      }
     }
     result.T_target_source = T;
     return result;
