@@ -74,14 +74,17 @@ void BM_Describe(benchmark::State& state) {
 }
 BENCHMARK(BM_Describe)->Unit(benchmark::kMillisecond);
 
-/// Coarse stage (eq. 3-8) and one fine level of Algorithm 1 (S = 3) on
-/// described clouds.
+/// Both scans described as the pipeline describes them (describe_frame and
+/// complete_frame: levels, descriptors, the refinement's 8192 target points
+/// and their normals), for the stage benchmarks below.
 struct Described {
-  eadreg::CloudFeatures source, target;
+  eadreg::Frame source, target;
   Described() {
     const eadreg::LearnedPipeline pipeline(model(), eadreg::presets::kitti());
-    source = pipeline.describe(pair().source.xyz, 1);
-    target = pipeline.describe(pair().target.xyz, 2);
+    source = pipeline.describe_frame(pair().source.xyz);
+    target = pipeline.describe_frame(pair().target.xyz);
+    pipeline.complete_frame(source);
+    pipeline.complete_frame(target);
   }
 };
 const Described& described() {
@@ -89,19 +92,23 @@ const Described& described() {
   return d;
 }
 
+/// Coarse stage (eq. 3-8) on described clouds.
 void BM_CoarsePredictor(benchmark::State& state) {
-  const auto& d = described();
-  const std::vector<bool> all(static_cast<std::size_t>(d.source.levels[0].points.cols()), true);
+  const eadreg::CloudFeatures& s = described().source.features;
+  const eadreg::CloudFeatures& t = described().target.features;
+  const std::vector<bool> all(static_cast<std::size_t>(s.levels[0].points.cols()), true);
   const eadreg::CoarsePredictor predictor;
   for (auto _ : state) {
-    benchmark::DoNotOptimize(predictor.predict(d.source.levels[0].ref(), d.target.levels[0].ref(), all, all, 8, model()->coarse()));
+    benchmark::DoNotOptimize(predictor.predict(s.levels[0].ref(), t.levels[0].ref(), all, all, 8, model()->coarse()));
   }
 }
 BENCHMARK(BM_CoarsePredictor)->Unit(benchmark::kMillisecond);
 
+/// One fine level of Algorithm 1.
 void BM_DdimLoop(benchmark::State& state) {
-  const auto& d = described();
-  const eadreg::KdTree3f tree(d.target.levels[1].points);
+  const eadreg::CloudFeatures& s = described().source.features;
+  const eadreg::CloudFeatures& t = described().target.features;
+  const eadreg::KdTree3f tree(t.levels[1].points);
   const eadreg::DdimScheduler scheduler(model()->hyper().training_steps);
   eadreg::FineStepSettings settings;
   settings.sampling_steps = static_cast<int>(state.range(0));
@@ -110,60 +117,81 @@ void BM_DdimLoop(benchmark::State& state) {
   const eadreg::AutoregressiveDdimRefiner refiner;
   for (auto _ : state) {
     std::mt19937_64 rng(1);
-    benchmark::DoNotOptimize(refiner.refine_level(d.source.levels[1].ref(), d.target.levels[1].ref(), tree, pair().T_target_source,
+    benchmark::DoNotOptimize(refiner.refine_level(s.levels[1].ref(), t.levels[1].ref(), tree, pair().T_target_source,
                                                   model()->fine(), scheduler, settings, rng));
   }
 }
 BENCHMARK(BM_DdimLoop)->ArgName("S")->Arg(1)->Arg(3)->Unit(benchmark::kMillisecond);
 
-/// The target normals of the dense refinement, computed once per pair.
-const eadreg::Points3f& refinement_normals() {
-  static const eadreg::Points3f n =
-      eadreg::estimate_normals(*described().target.dense_tree, eadreg::presets::kitti().dense.normals);
-  return n;
-}
-
+/// The target normals of the dense refinement (once per target frame): at
+/// its 8192 target points, from the 48 nearest of all 16384.
 void BM_RefinementNormals(benchmark::State& state) {
-  const auto& d = described();
+  const eadreg::CloudFeatures& t = described().target.features;
   const eadreg::NormalOptions options = eadreg::presets::kitti().dense.normals;
-  for (auto _ : state) benchmark::DoNotOptimize(eadreg::estimate_normals(*d.target.dense_tree, options));
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(eadreg::estimate_normals_at(*t.dense_tree, t.refinement_tree().points(), options));
+  }
 }
 BENCHMARK(BM_RefinementNormals)->Unit(benchmark::kMillisecond);
 
 /// Ranking one coarse answer (docs/pipeline.md): the fine superpoints against the dense target.
 void BM_AnswerSupport(benchmark::State& state) {
-  const auto& d = described();
-  const Eigen::Vector2d weak = eadreg::least_constrained_direction(refinement_normals());
+  const eadreg::CloudFeatures& s = described().source.features;
+  const eadreg::CloudFeatures& t = described().target.features;
   for (auto _ : state) {
-    benchmark::DoNotOptimize(eadreg::answer_support(d.source.levels.back().points, pair().T_target_source,
-                                                    *d.target.dense_tree, refinement_normals(), weak,
+    benchmark::DoNotOptimize(eadreg::answer_support(s.levels.back().points, pair().T_target_source, t.refinement_tree(),
+                                                    t.refinement_normals, t.weak_direction,
                                                     eadreg::presets::kitti().coarse.support_gate_m));
   }
 }
 BENCHMARK(BM_AnswerSupport)->Unit(benchmark::kMillisecond);
 
-/// Refining one answer: point-to-plane ICP on the 16384 points.
+/// Refining one answer: point-to-plane ICP of the 16384 source points onto the 8192 targets.
 void BM_DenseRefinement(benchmark::State& state) {
-  const auto& d = described();
-  const eadreg::Points3f& normals = refinement_normals();
+  const eadreg::CloudFeatures& s = described().source.features;
+  const eadreg::CloudFeatures& t = described().target.features;
   const eadreg::PointToPlaneIcp icp;
   for (auto _ : state) {
-    benchmark::DoNotOptimize(icp.refine(d.source.dense, *d.target.dense_tree, normals, pair().T_target_source));
+    benchmark::DoNotOptimize(icp.refine(s.dense, t.refinement_tree(), t.refinement_normals, pair().T_target_source));
   }
 }
 BENCHMARK(BM_DenseRefinement)->Unit(benchmark::kMillisecond);
 
 /// The default preset's final checks on the refined answer (solver/dense_verifier.hpp).
 void BM_DenseVerifier(benchmark::State& state) {
-  const auto& d = described();
-  const eadreg::Points3f& normals = refinement_normals();
-  const Eigen::Vector2d weak = eadreg::least_constrained_direction(normals);
+  const eadreg::CloudFeatures& s = described().source.features;
+  const eadreg::CloudFeatures& t = described().target.features;
   const eadreg::PointToPlaneIcpResult icp =
-      eadreg::PointToPlaneIcp{}.refine(d.source.dense, *d.target.dense_tree, normals, pair().T_target_source);
+      eadreg::PointToPlaneIcp{}.refine(s.dense, t.refinement_tree(), t.refinement_normals, pair().T_target_source);
   const eadreg::DenseVerifier verifier{eadreg::presets::kitti().dense.check};
-  for (auto _ : state) benchmark::DoNotOptimize(verifier.check(icp, d.source.dense, *d.target.dense_tree, normals, weak));
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(verifier.check(icp, s.dense, t.refinement_tree(), t.refinement_normals, t.weak_direction));
+  }
 }
 BENCHMARK(BM_DenseVerifier)->Unit(benchmark::kMillisecond);
+
+/// One frame of odometry with a motion prior (docs/odometry.md): the new
+/// scan described, the previous one's refinement normals (computed once per
+/// frame, when it becomes the target), the refinement from the prior and
+/// the final check. The prior is the truth moved by 0.2 m and 0.5 deg, a
+/// constant-velocity guess's typical error on KITTI or worse.
+void BM_OdometryFrame(benchmark::State& state) {
+  const eadreg::LearnedPipeline pipeline(model(), eadreg::presets::kitti());
+  eadreg::Transform guess = pair().T_target_source;
+  guess.topLeftCorner<3, 3>() = Eigen::AngleAxisd(0.5 * EIGEN_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
+                                guess.topLeftCorner<3, 3>();
+  guess.topRightCorner<3, 1>() += Eigen::Vector3d(0.2, 0.0, 0.0);
+  for (auto _ : state) {
+    state.PauseTiming();
+    eadreg::Frame target = pipeline.describe_frame(pair().target.xyz);
+    state.ResumeTiming();
+    eadreg::Frame source = pipeline.describe_frame(pair().source.xyz);
+    const eadreg::RegistrationResult r = pipeline.register_frames(source, target, guess);
+    if (r.path != eadreg::RegistrationPath::prior) state.SkipWithError("the prior path did not answer");
+    benchmark::DoNotOptimize(r);
+  }
+}
+BENCHMARK(BM_OdometryFrame)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 
