@@ -7,10 +7,12 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <limits>
 #include <random>
 #include <vector>
 
 #include <eadreg/eadreg.hpp>
+#include <eadreg/odometry/deskew.hpp>
 #include <eadreg/odometry/odometry.hpp>
 #include <eadreg/odometry/trajectory_metrics.hpp>
 #include <eadreg/sim/simulator.hpp>
@@ -211,4 +213,67 @@ TEST_CASE("the refinement's targets: an even stride of the target's dense points
   const eadreg::PairMetrics apart = eadreg::evaluate_pair(thinned.T_target_source, dense.T_target_source);
   CHECK(apart.rte_m < 0.02);
   CHECK(apart.rre_deg < 0.05);
+}
+
+TEST_CASE("deskew_scan straightens a wall measured while the sensor moves", "[odometry][deskew]") {
+  // The sensor moves 1 m forward per revolution and faces a wall at x = 10 m.
+  // Spinning counter-clockwise, the beam at azimuth a meets the wall a
+  // fraction tau = a / 2pi of a revolution after facing forward, from
+  // tau * 1 m further on, so it measures the wall at x = 10 - tau.
+  const double forward_m = 1.0;
+  eadreg::Points3f measured(3, 121);
+  for (int i = 0; i <= 120; ++i) {
+    const double azimuth = eadreg::detail::degrees_to_radians(-60.0 + i);
+    const double x = 10.0 - azimuth / (2.0 * eadreg::detail::kPi) * forward_m;
+    measured.col(i) = Eigen::Vector3d(x, x * std::tan(azimuth), -1.0).cast<float>();
+  }
+  eadreg::Transform T_previous_current = eadreg::Transform::Identity();
+  T_previous_current(0, 3) = forward_m;
+  const auto wall_error = [](const eadreg::Points3f& p) { return (p.row(0).array() - 10.0f).abs().maxCoeff(); };
+  CHECK(wall_error(measured) > 0.15f);
+  const eadreg::Points3f deskewed = eadreg::deskew_scan(measured, T_previous_current);
+  CHECK(wall_error(deskewed) < 2e-3f);
+  CHECK(deskewed.row(2).isApproxToConstant(-1.0f));
+  // The other spin direction bends it the other way, twice as far.
+  eadreg::DeskewOptions clockwise;
+  clockwise.counter_clockwise = false;
+  CHECK(wall_error(eadreg::deskew_scan(measured, T_previous_current, clockwise)) > 0.3f);
+}
+
+TEST_CASE("deskew_scan turns each point by its share of the rotation; bad input is rejected", "[odometry][deskew]") {
+  // A quarter of a revolution after facing forward, the sensor has turned by
+  // a quarter of the revolution's yaw.
+  const double yaw = 0.1;
+  eadreg::Transform T_previous_current = eadreg::Transform::Identity();
+  T_previous_current.topLeftCorner<3, 3>() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  eadreg::Points3f left(3, 1);
+  left << 0.0f, 20.0f, 0.5f;
+  const Eigen::Vector3f expected =
+      (Eigen::AngleAxisd(0.25 * yaw, Eigen::Vector3d::UnitZ()) * Eigen::Vector3d(0.0, 20.0, 0.5)).cast<float>();
+  CHECK((eadreg::deskew_scan(left, T_previous_current).col(0) - expected).norm() < 1e-3f);
+  CHECK(eadreg::deskew_scan(left, eadreg::Transform::Identity()).isApprox(left));
+
+  eadreg::Points3f bad = left;
+  bad(1, 0) = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_AS(eadreg::deskew_scan(bad, T_previous_current), eadreg::invalid_argument);
+  eadreg::Transform sheared = T_previous_current;
+  sheared(0, 1) += 0.2;
+  CHECK_THROWS_AS(eadreg::deskew_scan(left, sheared), eadreg::invalid_argument);
+}
+
+TEST_CASE("odometry deskews each scan once it has a motion", "[odometry][deskew]") {
+  // The same scan three times: no motion, so deskewing is the identity and
+  // every pose stays at the first scan's.
+  const eadreg::Pipeline<> pipeline(fixture());
+  eadreg::OdometryOptions options;
+  options.deskew.enabled = true;
+  eadreg::Odometry<> odometry(pipeline, options);
+  const eadreg::Points3f& scan = frontend_pair().target.xyz;
+  for (std::size_t k = 0; k < 3; ++k) {
+    const eadreg::OdometryStep& s = odometry.add(k, scan);
+    INFO("frame " << k << ": " << eadreg::to_string(s.result.status) << " " << s.result.message);
+    REQUIRE(s.has_pose);
+    CHECK(s.deskewed == (k == 2));  // the motion is known after the first registration
+    CHECK(s.T_world_sensor.topRightCorner<3, 1>().norm() < 0.02);
+  }
 }

@@ -46,7 +46,7 @@ const char* kViewUsage =
     "              [--correct-within M] [pipeline options]   (T files: 12 or 16 numbers, row-major)\n";
 const char* kOdometryUsage =
     "  eadreg odometry (--kitti ROOT --seq SS | --scans DIR) --out POSES.txt [--prior none|constant-velocity]\n"
-    "              [--first N] [--last M] [--skip K] [--replace FRAME:SCAN] [--max-gap N] [--json OUT]\n"
+    "              [--first N] [--last M] [--skip K] [--replace FRAME:SCAN] [--max-gap N] [--deskew] [--json OUT]\n"
     "              [--weights F] [pipeline options]   (docs/odometry.md)\n";
 const char* kPipelineUsage =
     "pipeline options: --preset kitti|paper --K n --fine-K n --steps S --clusters J --levels 1024,1024\n"

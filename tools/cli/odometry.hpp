@@ -80,7 +80,9 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
   const std::set<std::string> own{"kitti", "seq", "scans", "prior", "first", "last", "skip", "replace", "max-gap", "out", "json"};
   std::set<std::string> valued = pipeline_valued_options();
   valued.insert(own.begin(), own.end());
-  const Args args(argv, valued, pipeline_flags());
+  std::set<std::string> flags = pipeline_flags();
+  flags.insert("deskew");
+  const Args args(argv, valued, flags);
   if (!args.positional().empty()) throw usage_error("odometry takes no positional argument, found '" + args.positional()[0] + "'");
   const std::string out_path = args.require("out");
   // Outputs are opened before the work, so that a bad path fails at once.
@@ -119,6 +121,7 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
   OdometryOptions odometry_options;
   odometry_options.prior = motion_prior_from_string(args.get("prior", "constant-velocity"));
   odometry_options.max_gap = static_cast<int>(args.integer("max-gap", 5, 0, 1 << 20));
+  odometry_options.deskew.enabled = args.flag("deskew");
 
   const ModelPipeline pipeline(load_model(resolve_model_path(args)), pipeline_options(args));
   check_pipeline_options(pipeline);
@@ -198,8 +201,9 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
     for (std::size_t i = 0; i < v.size(); ++i) s += (i ? " " : "") + std::to_string(v[i]);
     return s.empty() ? std::string("-") : s;
   };
-  std::printf("frames %zu..%zu: %zu registered scans (prior %s), %zu failed, %zu took the global path\n", first, last,
-              processed, to_string(odometry_options.prior), failed_frames.size(), global_frames.size());
+  std::printf("frames %zu..%zu: %zu registered scans (prior %s%s), %zu failed, %zu took the global path\n", first, last,
+              processed, to_string(odometry_options.prior), odometry_options.deskew.enabled ? ", deskewed" : "",
+              failed_frames.size(), global_frames.size());
   std::printf("time per frame (describe + register, ms): median %.1f, p95 %.1f, max %.1f\n", percentile(ms, 0.5),
               percentile(ms, 0.95), ms.empty() ? 0.0 : *std::max_element(ms.begin(), ms.end()));
   std::printf("CPU time per frame (this thread, ms): median %.1f, p95 %.1f\n", percentile(cpu_ms, 0.5),
@@ -248,7 +252,8 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
   if (json_out) {
     JsonWriter j;
     j.begin_object();
-    j.field("first", first).field("last", last).field("prior", to_string(odometry_options.prior));
+    j.field("first", first).field("last", last).field("prior", to_string(odometry_options.prior))
+        .field("deskew", odometry_options.deskew.enabled);
     j.field("skip", skip).field("processed", processed).field("failed", failed_frames.size());
     j.field("global_path", global_frames.size()).field("prior_path", prior_frames).field("segments", odometry.segments());
     j.field("time_median_ms", percentile(ms, 0.5)).field("time_p95_ms", percentile(ms, 0.95));
@@ -275,7 +280,7 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
       if (rec.step_rte_m >= 0) j.field("step_rte_m", rec.step_rte_m).field("step_rre_deg", rec.step_rre_deg);
       if (s.registered) {
         j.field("reference", s.reference).field("status", to_string(s.result.status)).field("message", s.result.message);
-        j.field("path", to_string(s.result.path)).field("guessed", s.guessed).field("prior_message", s.result.prior_message);
+        j.field("path", to_string(s.result.path)).field("guessed", s.guessed).field("deskewed", s.deskewed).field("prior_message", s.result.prior_message);
         j.field("structure_ratio", s.result.structure_ratio).field("inlier_ratio", s.result.inlier_ratio);
         // Predicted standard deviation of the translation from the information matrix.
         const Information6d& info = s.result.information;

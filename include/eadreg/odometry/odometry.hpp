@@ -13,10 +13,13 @@
 #include <cstddef>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <utility>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/point_traits.hpp"
 #include "eadreg/core/types.hpp"
+#include "eadreg/odometry/deskew.hpp"
 #include "eadreg/pipeline/frame.hpp"
 #include "eadreg/pipeline/pipeline.hpp"
 #include "eadreg/pipeline/result.hpp"
@@ -42,6 +45,12 @@ struct OdometryOptions {
   /// Consecutive frames that may fail to register to the last registered
   /// one; the next failure starts a new segment (below).
   int max_gap = 5;
+  /// Motion compensation of each scan with the last relative motion
+  /// (odometry/deskew.hpp; sensor-frame scans of a spinning LiDAR). The
+  /// motion per revolution is that motion divided by the difference of the
+  /// two scans' ids, so ids must count revolutions (frame numbers). Off by
+  /// default: simulated scans are not distorted.
+  DeskewOptions deskew;
 };
 
 /// What happened to one added scan.
@@ -60,6 +69,7 @@ struct OdometryStep {
   bool registered = false;    ///< a registration ran (false for a segment start)
   std::size_t reference = 0;  ///< id of the scan it was registered to
   bool guessed = false;       ///< a motion prior was given
+  bool deskewed = false;      ///< the scan was motion-compensated (OdometryOptions::deskew) before it was described
   RegistrationResult result;  ///< of the registration (default when !registered)
   double ms = 0.0;            ///< describe_frame + register_frames, wall time
 };
@@ -76,9 +86,18 @@ class Odometry {
   template <class Cloud>
   const OdometryStep& add(std::size_t id, const Cloud& cloud) {
     const auto start = std::chrono::steady_clock::now();
-    Frame frame = pipeline_.describe_frame(cloud);
     step_ = OdometryStep{};
     step_.id = id;
+    // Deskewing needs a motion, so the scans before the first registration are taken as they are.
+    step_.deskewed = options_.deskew.enabled && motion_per_revolution_.has_value();
+    if (step_.deskewed) {
+      if constexpr (std::is_same_v<Cloud, Points3f>) {
+        deskew_scan(cloud, *motion_per_revolution_, options_.deskew, deskewed_);
+      } else {
+        deskew_scan(to_points3f(cloud), *motion_per_revolution_, options_.deskew, deskewed_);
+      }
+    }
+    Frame frame = step_.deskewed ? pipeline_.describe_frame(deskewed_) : pipeline_.describe_frame(cloud);
     if (!reference_) {
       start_segment(std::move(frame), start);
       return step_;
@@ -94,6 +113,9 @@ class Odometry {
       step_.segment = segment_;
       // The prior holds only between consecutive scans of the sequence.
       velocity_ = step_.result.T_target_source;
+      // Unlike the prior, kept through failures: a vehicle's speed does not jump.
+      const std::size_t revolutions = id > reference_id_ ? id - reference_id_ : 1;
+      motion_per_revolution_ = fraction_of_motion(*velocity_, 1.0 / static_cast<double>(revolutions));
       T_world_reference_ = step_.T_world_sensor;
       reference_ = std::move(frame);
       reference_id_ = id;
@@ -137,6 +159,8 @@ class Odometry {
   std::size_t reference_id_ = 0, reference_id_before_ = 0;
   Transform T_world_reference_ = Transform::Identity();
   std::optional<Transform> velocity_;
+  std::optional<Transform> motion_per_revolution_;  ///< of the last registration, for deskewing
+  Points3f deskewed_;  ///< reused from scan to scan
   int gap_ = 0;
   int segment_ = 0;
   OdometryStep step_;
