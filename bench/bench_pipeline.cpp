@@ -178,7 +178,7 @@ BENCHMARK(BM_DenseVerifier)->Unit(benchmark::kMillisecond);
 void BM_OdometryFrame(benchmark::State& state) {
   const eadreg::LearnedPipeline pipeline(model(), eadreg::presets::kitti());
   eadreg::Transform guess = pair().T_target_source;
-  guess.topLeftCorner<3, 3>() = Eigen::AngleAxisd(0.5 * EIGEN_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
+  guess.topLeftCorner<3, 3>() = Eigen::AngleAxisd(eadreg::detail::degrees_to_radians(0.5), Eigen::Vector3d::UnitZ()).toRotationMatrix() *
                                 guess.topLeftCorner<3, 3>();
   guess.topRightCorner<3, 1>() += Eigen::Vector3d(0.2, 0.0, 0.0);
   for (auto _ : state) {

@@ -13,28 +13,15 @@
 #include <eadreg/sim/simulator.hpp>
 
 #include "fixture_model.hpp"
+#include "suburban_pair.hpp"
 
 template class eadreg::Pipeline<>;
 template class eadreg::Pipeline<eadreg::SuperpointDetector<eadreg::UniformWeights>, eadreg::LearnedDescriptor>;
 template class eadreg::Odometry<eadreg::Pipeline<>>;
 template class eadreg::Odometry<eadreg::LearnedPipeline>;
 
-namespace {
-
-const eadreg::sim::ScanPair& simulated_pair() {
-  static const eadreg::sim::ScanPair pair = [] {
-    eadreg::sim::SimConfig config;
-    config.seed = 11;
-    config.style = eadreg::sim::SceneStyle::suburban;
-    return eadreg::sim::make_pair(config, 5, 10);
-  }();
-  return pair;
-}
-
-}  // namespace
-
 TEST_CASE("C++20: the embedded model registers a simulated pair", "[cxx20]") {
-  const auto& pair = simulated_pair();
+  const auto& pair = eadreg_test::suburban_pair();
   const eadreg::RegistrationResult r = eadreg::align(pair.source.xyz, pair.target.xyz, {eadreg::embedded_model()});
   INFO("status " << eadreg::to_string(r.status) << ": " << r.message);
   REQUIRE(r.ok());
@@ -46,7 +33,7 @@ TEST_CASE("C++20: the embedded model registers a simulated pair", "[cxx20]") {
 TEST_CASE("C++20: FPFH pipeline and odometry with fixture weights", "[cxx20]") {
   const auto model = eadreg::Model::from_weights(eadreg_test::fixture_weights());
   const eadreg::Pipeline<> pipeline(model);
-  const auto& pair = simulated_pair();
+  const auto& pair = eadreg_test::suburban_pair();
   const eadreg::RegistrationResult r = pipeline.register_pair(pair.source.xyz, pair.target.xyz);
   INFO("status " << eadreg::to_string(r.status) << ": " << r.message);
   REQUIRE(r.ok());

@@ -10,18 +10,9 @@
 #include <eadreg/sim/simulator.hpp>
 
 #include "fixture_model.hpp"
+#include "suburban_pair.hpp"
 
 namespace {
-
-const eadreg::sim::ScanPair& simulated_pair() {
-  static const eadreg::sim::ScanPair pair = [] {
-    eadreg::sim::SimConfig config;
-    config.seed = 11;
-    config.style = eadreg::sim::SceneStyle::suburban;
-    return eadreg::sim::make_pair(config, 5, 10);
-  }();
-  return pair;
-}
 
 std::shared_ptr<const eadreg::Model> fixture_model() {
   static const auto model = eadreg::Model::from_weights(eadreg_test::fixture_weights());
@@ -31,7 +22,7 @@ std::shared_ptr<const eadreg::Model> fixture_model() {
 }  // namespace
 
 TEST_CASE("default preset registers a simulated pair with fixture weights", "[pipeline]") {
-  const auto& pair = simulated_pair();
+  const auto& pair = eadreg_test::suburban_pair();
   const eadreg::RegistrationResult r = eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model()});
   INFO("status " << eadreg::to_string(r.status) << ": " << r.message);
   REQUIRE(r.ok());
@@ -46,7 +37,7 @@ TEST_CASE("default preset registers a simulated pair with fixture weights", "[pi
 }
 
 TEST_CASE("paper preset runs Algorithm 1 on both fine levels", "[pipeline]") {
-  const auto& pair = simulated_pair();
+  const auto& pair = eadreg_test::suburban_pair();
   eadreg::PipelineOptions options = eadreg::presets::paper();
   options.fine.sampling_steps = 2;
   const eadreg::Pipeline<> pipeline(fixture_model(), options);
@@ -59,7 +50,7 @@ TEST_CASE("paper preset runs Algorithm 1 on both fine levels", "[pipeline]") {
 }
 
 TEST_CASE("ablations: only coarse and without GMM", "[pipeline]") {
-  const auto& pair = simulated_pair();
+  const auto& pair = eadreg_test::suburban_pair();
   eadreg::PipelineOptions options = eadreg::presets::kitti();
   options.fine.enabled = false;
   options.gmm.enabled = false;
@@ -75,7 +66,7 @@ TEST_CASE("ablations: only coarse and without GMM", "[pipeline]") {
 }
 
 TEST_CASE("results are deterministic and the same with two threads", "[pipeline]") {
-  const auto& pair = simulated_pair();
+  const auto& pair = eadreg_test::suburban_pair();
   eadreg::PipelineOptions options = eadreg::presets::kitti();
   options.seed = 3;
   const eadreg::Pipeline<> serial(fixture_model(), options);
@@ -95,7 +86,7 @@ TEST_CASE("results are deterministic and the same with two threads", "[pipeline]
 }
 
 TEST_CASE("pipeline input checks", "[pipeline]") {
-  const auto& pair = simulated_pair();
+  const auto& pair = eadreg_test::suburban_pair();
   const eadreg::Points3f empty(3, 0);
   CHECK_THROWS_AS(eadreg::align(empty, pair.target.xyz, {fixture_model()}), eadreg::invalid_argument);
   eadreg::Points3f with_nan = pair.source.xyz;
@@ -127,7 +118,7 @@ TEST_CASE("user point types go through align()", "[pipeline]") {
   struct XYZ {
     float x, y, z;
   };
-  const auto& pair = simulated_pair();
+  const auto& pair = eadreg_test::suburban_pair();
   std::vector<XYZ> source, target;
   for (Eigen::Index i = 0; i < pair.source.xyz.cols(); ++i) source.push_back({pair.source.xyz(0, i), pair.source.xyz(1, i), pair.source.xyz(2, i)});
   for (Eigen::Index i = 0; i < pair.target.xyz.cols(); ++i) target.push_back({pair.target.xyz(0, i), pair.target.xyz(1, i), pair.target.xyz(2, i)});

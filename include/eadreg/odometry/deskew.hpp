@@ -11,13 +11,16 @@
 // y left, z up), as a raw scan is.
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
+#include <string>
 #include <vector>
 
 #include <Eigen/Geometry>
 
+#include "eadreg/core/error.hpp"
+#include "eadreg/core/point_traits.hpp"
 #include "eadreg/core/transform.hpp"
 #include "eadreg/core/types.hpp"
-#include "eadreg/core/validate.hpp"
 
 namespace eadreg {
 
@@ -35,17 +38,27 @@ inline double revolution_fraction(double azimuth_rad, bool counter_clockwise) {
   return (counter_clockwise ? azimuth_rad : -azimuth_rad) / (2.0 * detail::kPi);
 }
 
-/// The share `fraction` of the motion T: its rotation angle and its
-/// translation scaled (the linear interpolation deskew_scan uses).
-inline Transform fraction_of_motion(const Transform& T, double fraction) {
-  const Eigen::AngleAxisd rotation(project_to_rotation(T.topLeftCorner<3, 3>()));
-  Transform part = Transform::Identity();
-  part.topLeftCorner<3, 3>() = Eigen::AngleAxisd(fraction * rotation.angle(), rotation.axis()).toRotationMatrix();
-  part.topRightCorner<3, 1>() = fraction * T.topRightCorner<3, 1>();
-  return part;
-}
+/// A rigid motion split into the angle-axis of its rotation and its
+/// translation, so that shares of it (the linear interpolation deskew_scan
+/// uses) cost no decomposition each.
+struct LinearMotion {
+  explicit LinearMotion(const Transform& T)
+      : rotation(project_to_rotation(T.topLeftCorner<3, 3>())), translation(T.topRightCorner<3, 1>()) {}
+  /// The share `fraction` of the motion: its rotation angle and its translation scaled.
+  Transform share(double fraction) const {
+    Transform part = Transform::Identity();
+    part.topLeftCorner<3, 3>() = Eigen::AngleAxisd(fraction * rotation.angle(), rotation.axis()).toRotationMatrix();
+    part.topRightCorner<3, 1>() = fraction * translation;
+    return part;
+  }
+  Eigen::AngleAxisd rotation;
+  Eigen::Vector3d translation;
+};
 
-/// Moves each point of `points` (sensor frame) to the scan's reference time.
+inline Transform fraction_of_motion(const Transform& T, double fraction) { return LinearMotion(T).share(fraction); }
+
+/// Moves each point of `cloud` (sensor frame; any type cloud_traits
+/// supports, read in place) to the scan's reference time.
 /// `T_previous_current` is the sensor's motion over one revolution, mapping
 /// this scan's frame into the one a revolution earlier (for a
 /// constant-velocity prior, the last relative motion). The pose at fraction
@@ -55,30 +68,36 @@ inline Transform fraction_of_motion(const Transform& T, double fraction) {
 /// azimuth bins (at 10 Hz, 24 us each).
 /// Writes into `out`, so that a caller deskewing scan after scan reuses one
 /// buffer (fresh pages for each ~120k-point scan cost more than the deskewing).
-inline void deskew_scan(const Points3f& points, const Transform& T_previous_current, const DeskewOptions& options,
-                        Points3f& out) {
-  require_finite_cloud(points, 0, "deskew_scan");
+template <class Cloud>
+void deskew_scan(const Cloud& cloud, const Transform& T_previous_current, const DeskewOptions& options, Points3f& out) {
   require_rigid(T_previous_current, "deskew_scan: T_previous_current", 1e-3);
   constexpr int bins = 4096;
+  const LinearMotion motion(T_previous_current);
   std::vector<Eigen::Matrix3f> R(bins);
   std::vector<Eigen::Vector3f> t(bins);
   for (int b = 0; b < bins; ++b) {
     const double azimuth = ((b + 0.5) / bins - 0.5) * 2.0 * detail::kPi;
-    const Transform T = fraction_of_motion(T_previous_current, revolution_fraction(azimuth, options.counter_clockwise));
+    const Transform T = motion.share(revolution_fraction(azimuth, options.counter_clockwise));
     R[static_cast<std::size_t>(b)] = T.topLeftCorner<3, 3>().cast<float>();
     t[static_cast<std::size_t>(b)] = T.topRightCorner<3, 1>().cast<float>();
   }
-  out.resize(3, points.cols());
-  for (Eigen::Index i = 0; i < points.cols(); ++i) {
-    const double azimuth = std::atan2(static_cast<double>(points(1, i)), static_cast<double>(points(0, i)));
-    const int b = std::clamp(static_cast<int>((azimuth / (2.0 * detail::kPi) + 0.5) * bins), 0, bins - 1);
-    out.col(i) = R[static_cast<std::size_t>(b)] * points.col(i) + t[static_cast<std::size_t>(b)];
+  const std::size_t n = cloud_size(cloud);
+  out.resize(3, static_cast<Eigen::Index>(n));
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3f p = cloud_traits<Cloud>::point(cloud, i).template cast<float>();
+    if (!p.allFinite()) {
+      throw invalid_argument("deskew_scan: point " + std::to_string(i) + " has a NaN or infinite coordinate");
+    }
+    const double azimuth = std::atan2(static_cast<double>(p.y()), static_cast<double>(p.x()));
+    const auto b = static_cast<std::size_t>(std::clamp(static_cast<int>((azimuth / (2.0 * detail::kPi) + 0.5) * bins), 0, bins - 1));
+    out.col(static_cast<Eigen::Index>(i)) = R[b] * p + t[b];
   }
 }
 
-inline Points3f deskew_scan(const Points3f& points, const Transform& T_previous_current, const DeskewOptions& options = {}) {
+template <class Cloud>
+Points3f deskew_scan(const Cloud& cloud, const Transform& T_previous_current, const DeskewOptions& options = {}) {
   Points3f out;
-  deskew_scan(points, T_previous_current, options, out);
+  deskew_scan(cloud, T_previous_current, options, out);
   return out;
 }
 

@@ -13,11 +13,9 @@
 #include <cstddef>
 #include <optional>
 #include <string>
-#include <type_traits>
 #include <utility>
 
 #include "eadreg/core/error.hpp"
-#include "eadreg/core/point_traits.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/odometry/deskew.hpp"
 #include "eadreg/pipeline/frame.hpp"
@@ -90,13 +88,7 @@ class Odometry {
     step_.id = id;
     // Deskewing needs a motion, so the scans before the first registration are taken as they are.
     step_.deskewed = options_.deskew.enabled && motion_per_revolution_.has_value();
-    if (step_.deskewed) {
-      if constexpr (std::is_same_v<Cloud, Points3f>) {
-        deskew_scan(cloud, *motion_per_revolution_, options_.deskew, deskewed_);
-      } else {
-        deskew_scan(to_points3f(cloud), *motion_per_revolution_, options_.deskew, deskewed_);
-      }
-    }
+    if (step_.deskewed) deskew_scan(cloud, *motion_per_revolution_, options_.deskew, deskewed_);
     Frame frame = step_.deskewed ? pipeline_.describe_frame(deskewed_) : pipeline_.describe_frame(cloud);
     if (!reference_) {
       start_segment(std::move(frame), start);
