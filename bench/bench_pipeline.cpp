@@ -123,16 +123,22 @@ void BM_DdimLoop(benchmark::State& state) {
 }
 BENCHMARK(BM_DdimLoop)->ArgName("S")->Arg(1)->Arg(3)->Unit(benchmark::kMillisecond);
 
-/// The target normals of the dense refinement (once per target frame): at
-/// its 8192 target points, from the 48 nearest of all 16384.
+/// The target normals of the dense refinement (once per target frame) at
+/// its 8192 target points: points:1 from the 48 nearest of all 16384,
+/// points:0 from pooled 1 m voxel moments (features/voxel_normals.hpp).
 void BM_RefinementNormals(benchmark::State& state) {
   const eadreg::CloudFeatures& t = described().target.features;
-  const eadreg::NormalOptions options = eadreg::presets::kitti().dense.normals;
+  const eadreg::DenseStageOptions options = eadreg::presets::kitti().dense;
+  const auto cap = static_cast<Eigen::Index>(options.max_target_points);
   for (auto _ : state) {
-    benchmark::DoNotOptimize(eadreg::estimate_normals_at(*t.dense_tree, t.refinement_tree().points(), options));
+    if (state.range(0) == 1) {
+      benchmark::DoNotOptimize(eadreg::estimate_normals_at(*t.dense_tree, t.refinement_tree().points(), options.normals));
+    } else {
+      benchmark::DoNotOptimize(eadreg::stride_subset(eadreg::estimate_voxel_normals(t.dense, options.voxel_normals), cap));
+    }
   }
 }
-BENCHMARK(BM_RefinementNormals)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RefinementNormals)->ArgName("points")->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond);
 
 /// Ranking one coarse answer (docs/pipeline.md): the fine superpoints against the dense target.
 void BM_AnswerSupport(benchmark::State& state) {

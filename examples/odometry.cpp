@@ -18,7 +18,8 @@ int main(int argc, char** argv) {
     config.seed = argc > 2 ? std::stoull(argv[2]) : 7001;
     const int frames = argc > 3 ? std::stoi(argv[3]) : 20;
     eadreg::sim::Simulator sim(config);
-    const eadreg::ModelPipeline pipeline(model);  // FPFH or the learned backbone, as the model says
+    // FPFH or the learned backbone, as the model says; settings for consecutive scans.
+    const eadreg::ModelPipeline pipeline(model, eadreg::presets::odometry());
 
     eadreg::Frame previous = pipeline.describe_frame(sim.scan(0).xyz);
     eadreg::Transform T_world_previous = eadreg::Transform::Identity();  // sensor 0 = world

@@ -255,6 +255,7 @@ const std::vector<OptionSetter>& option_setters() {
       {"icp_normal_radius",
        [](O& o, py::handle v) {
          o.dense.normals.neighbourhood.radius = static_cast<float>(real_option("icp_normal_radius", v, 0.05, 100.0));
+         o.dense.voxel_normals.radius = o.dense.normals.neighbourhood.radius;
        },
        [](const O& o) { return py::cast(o.dense.normals.neighbourhood.radius); }},
       {"icp_normal_neighbours",
@@ -263,6 +264,32 @@ const std::vector<OptionSetter>& option_setters() {
              static_cast<std::size_t>(integer_option("icp_normal_neighbours", v, 3, 4096));
        },
        [](const O& o) { return py::cast(o.dense.normals.neighbourhood.max_neighbours); }},
+      {"icp_normals",
+       [](O& o, py::handle v) {
+         if (!PyUnicode_Check(v.ptr())) throw py::type_error("icp_normals: expected 'points' or 'voxels', found " + type_name(v));
+         const std::string method = py::str(v);
+         if (method != "points" && method != "voxels") {
+           value_error("icp_normals: expected 'points' or 'voxels', found '" + method + "'");
+         }
+         o.dense.normal_method =
+             method == "voxels" ? eadreg::RefinementNormals::voxel_moments : eadreg::RefinementNormals::nearest_points;
+       },
+       [](const O& o) {
+         return py::cast(o.dense.normal_method == eadreg::RefinementNormals::voxel_moments ? "voxels" : "points");
+       }},
+      {"icp_normal_voxel",
+       [](O& o, py::handle v) { o.dense.voxel_normals.voxel = static_cast<float>(real_option("icp_normal_voxel", v, 0.05, 100.0)); },
+       [](const O& o) { return py::cast(o.dense.voxel_normals.voxel); }},
+      {"icp_normal_voxels",
+       [](O& o, py::handle v) {
+         o.dense.voxel_normals.neighbour_voxels = static_cast<std::size_t>(integer_option("icp_normal_voxels", v, 1, 4096));
+       },
+       [](const O& o) { return py::cast(o.dense.voxel_normals.neighbour_voxels); }},
+      {"icp_normal_min_spread",
+       [](O& o, py::handle v) {
+         o.dense.voxel_normals.min_spread_ratio = static_cast<float>(real_option("icp_normal_min_spread", v, 0.0, 1.0));
+       },
+       [](const O& o) { return py::cast(o.dense.voxel_normals.min_spread_ratio); }},
       {"icp_target_points",
        [](O& o, py::handle v) {
          o.dense.max_target_points = static_cast<std::size_t>(integer_option("icp_target_points", v, 0, 1LL << 30));
@@ -281,7 +308,8 @@ std::string option_names() {
 eadreg::PipelineOptions preset_options(const std::string& preset) {
   if (preset == "kitti") return eadreg::presets::kitti();
   if (preset == "paper") return eadreg::presets::paper();
-  value_error("preset: expected 'kitti' (the default) or 'paper', found '" + preset + "'");
+  if (preset == "odometry") return eadreg::presets::odometry();
+  value_error("preset: expected 'kitti' (the default), 'paper' or 'odometry', found '" + preset + "'");
 }
 
 eadreg::PipelineOptions pipeline_options(const std::string& preset, py::handle threads, const py::kwargs& options) {

@@ -68,6 +68,13 @@ void check_against_reference(const eadreg::Points3f& cloud, const eadreg::VoxelG
     }
   }
   REQUIRE(total == static_cast<std::uint64_t>(cloud.cols()));
+  // Each input point names the voxel it fell in.
+  REQUIRE(got.voxel_of_point.size() == static_cast<std::size_t>(cloud.cols()));
+  for (Eigen::Index i = 0; i < cloud.cols(); ++i) {
+    const std::uint32_t v = got.voxel_of_point[static_cast<std::size_t>(i)];
+    REQUIRE(v < got.first_indices.size());
+    REQUIRE(voxel_of(cloud.col(i), voxel) == voxel_of(cloud.col(got.first_indices[v]), voxel));
+  }
 }
 }  // namespace
 

@@ -196,9 +196,19 @@ TEST_CASE("the refinement's targets: an even stride of the target's dense points
   REQUIRE(targets.size() == 4096);
   REQUIRE(f.refinement_normals.cols() == 4096);
   for (Eigen::Index i = 0; i < targets.size(); i += 511) CHECK(targets.points().col(i) == f.dense.col(i * 4));
-  // Each normal is the one of the whole dense cloud at that point.
-  const eadreg::Points3f all = eadreg::estimate_normals(*f.dense_tree, options.dense.normals);
+  // Each normal is the one of the whole dense cloud at that point: from its
+  // voxel's pooled moments (the default), or from its own neighbourhood.
+  const eadreg::Points3f all = eadreg::estimate_voxel_normals(f.dense, options.dense.voxel_normals);
   for (Eigen::Index i = 0; i < targets.size(); ++i) REQUIRE(f.refinement_normals.col(i) == all.col(i * 4));
+  {
+    eadreg::PipelineOptions per_point = options;
+    per_point.dense.normal_method = eadreg::RefinementNormals::nearest_points;
+    const eadreg::Pipeline<> per_point_pipeline(fixture(), per_point);
+    eadreg::Frame t = per_point_pipeline.describe_frame(pair.target.xyz);
+    per_point_pipeline.complete_frame(t);
+    const eadreg::Points3f each = eadreg::estimate_normals(*t.features.dense_tree, per_point.dense.normals);
+    for (Eigen::Index i = 0; i < targets.size(); ++i) REQUIRE(t.features.refinement_normals.col(i) == each.col(i * 4));
+  }
 
   // 0 keeps every point (the tree is the dense one); the answers stay close.
   options.dense.max_target_points = 0;

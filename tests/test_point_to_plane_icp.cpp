@@ -85,6 +85,36 @@ Points3f street() {
 
 }  // namespace
 
+TEST_CASE("PointToPlaneIcp: targets without a plane (zero normal) are inliers that constrain nothing", "[icp]") {
+  Eigen::Index walls = 0;
+  const Points3f target = ground_and_walls(&walls);
+  const KdTree3f tree(target);
+  const Points3f normals = estimate_normals(tree, NormalOptions{Neighbourhood{1.2f, 16}, Eigen::Vector3f(0, 0, 2)});
+  // The walls lose their normals and the ground's are exactly vertical: only
+  // z, roll and pitch are constrained, so a horizontal shift stays, and the
+  // walls count as inliers but not as structure.
+  Points3f ground_only = Points3f::Zero(3, target.cols());
+  ground_only.leftCols(target.cols() - walls).row(2).setOnes();
+  Transform T_shift = Transform::Identity();
+  T_shift.topRightCorner<3, 1>() = Eigen::Vector3d(0.2, -0.1, 0.05);
+  const PointToPlaneIcp icp;
+  const PointToPlaneIcpResult r = icp.refine(target, tree, ground_only, T_shift);
+  const Eigen::Vector3d t_after = r.T_target_source.block(0, 3, 3, 1);
+  INFO("t = " << t_after.transpose() << ", min eigenvalue " << r.min_information_eigenvalue);
+  CHECK(std::abs(t_after.z()) < 0.005);  // the ground fixes the height
+  CHECK(r.inlier_ratio > 0.95);
+  CHECK(r.structure_ratio == 0.0);
+  CHECK(r.correspondences <= target.cols() - walls);
+  CHECK(r.degenerate);  // x, y and yaw are free
+  // With the walls' normals the shift is corrected.
+  const PointToPlaneIcpResult all = icp.refine(target, tree, normals, T_shift);
+  CHECK(all.T_target_source.topRightCorner<3, 1>().norm() < 0.02);
+  CHECK_FALSE(all.degenerate);
+  // A zero normal is skipped by the support measures as well.
+  const AnswerSupport s = answer_support(target, Transform::Identity(), tree, ground_only, Eigen::Vector2d(1, 0), 0.5);
+  CHECK(s.structure == 0.0);
+}
+
 TEST_CASE("PointToPlaneIcp: iterating on a subset of the source ends on every point", "[icp]") {
   Eigen::Index walls = 0;
   const Points3f target = ground_and_walls(&walls);

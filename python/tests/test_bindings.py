@@ -241,6 +241,14 @@ def test_api(args):
     assert kitti["levels"] == [1024, 1024] and paper["levels"] == []
     assert kitti["dense_refinement"] and not paper["dense_refinement"] and kitti["threads"] == 1
     assert kitti["icp_target_points"] == 8192, kitti["icp_target_points"]
+    assert kitti["icp_normals"] == "voxels" and kitti["icp_normal_voxels"] == 8, (kitti["icp_normals"], kitti["icp_normal_voxels"])
+    for bad in ("planes", 3):
+        try:
+            eadreg.align(tiny, tiny, model=model, icp_normals=bad)
+        except (ValueError, TypeError) as e:
+            assert "icp_normals" in str(e), e
+        else:
+            raise AssertionError("icp_normals=%r was accepted" % (bad,))
     for name in kitti:
         if name != "threads":
             eadreg.align(tiny, tiny, model=model, **{name: kitti[name]})  # accepted (too few points: fast)

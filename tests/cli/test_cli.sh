@@ -96,7 +96,7 @@ expect 2 "register needs exactly two scans" register "$src"
 expect 2 "--levels: expected counts like 256,512,1024, found 'lots'" register "$src" "$tgt" --levels lots
 expect 2 "--levels: expected counts like 256,512,1024, found '256,,1024'" eval --pairs "$pairs" --scans "$scans" --levels 256,,1024
 expect 2 "--levels: need a coarse and at least one fine level" eval --pairs "$pairs" --scans "$scans" --levels 256
-expect 2 "--preset: expected 'kitti' (default) or 'paper', found 'fast'" register "$src" "$tgt" --preset fast
+expect 2 "--preset: expected 'kitti' (default), 'paper' or 'odometry', found 'fast'" register "$src" "$tgt" --preset fast
 expect 2 "give the pairs with --kitti ROOT" eval
 expect 2 "use either --kitti/--seq or --pairs/--scans, not both" eval --kitti "$root" --pairs "$pairs"
 expect 2 "missing required option --scans" eval --pairs "$pairs"

@@ -27,7 +27,7 @@ constexpr io::NonFinite kScanPolicy = io::NonFinite::drop_where_allowed;
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "icp-target-points", "min-consistent", "retry-K", "fine-state", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction"};
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "icp-normals", "icp-normal-voxel", "icp-normal-voxels", "icp-normal-min-spread", "icp-target-points", "min-consistent", "retry-K", "fine-state", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction"};
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
@@ -122,15 +122,17 @@ inline std::vector<std::size_t> parse_levels(const std::string& text) {
   return levels;
 }
 
-inline PipelineOptions pipeline_options(const Args& args) {
-  const std::string preset = args.get("preset", "kitti");
+inline PipelineOptions pipeline_options(const Args& args, const std::string& default_preset = "kitti") {
+  const std::string preset = args.get("preset", default_preset);
   PipelineOptions o;
   if (preset == "kitti" || preset == "default") {
     o = presets::kitti();
   } else if (preset == "paper") {
     o = presets::paper();
+  } else if (preset == "odometry") {
+    o = presets::odometry();
   } else {
-    throw usage_error("--preset: expected 'kitti' (default) or 'paper', found '" + preset + "'");
+    throw usage_error("--preset: expected 'kitti' (default), 'paper' or 'odometry', found '" + preset + "'");
   }
   o.threads = static_cast<int>(args.integer("threads", 1, 1, 256));
   // Read with each scan (read_scan), checked here before any scan is read.
@@ -173,6 +175,22 @@ inline PipelineOptions pipeline_options(const Args& args) {
   if (args.has("icp-normal-neighbours")) {
     o.dense.normals.neighbourhood.max_neighbours =
         static_cast<std::size_t>(args.integer("icp-normal-neighbours", 48, 3, 4096));
+  }
+  if (args.has("icp-normals")) {
+    const std::string method = args.get("icp-normals", "points");
+    if (method != "points" && method != "voxels") {
+      throw usage_error("--icp-normals: expected points or voxels, found '" + method + "'");
+    }
+    o.dense.normal_method = method == "voxels" ? RefinementNormals::voxel_moments : RefinementNormals::nearest_points;
+  }
+  VoxelNormalOptions& vn = o.dense.voxel_normals;
+  if (args.has("icp-normal-radius")) vn.radius = o.dense.normals.neighbourhood.radius;
+  if (args.has("icp-normal-voxel")) vn.voxel = static_cast<float>(args.real("icp-normal-voxel", vn.voxel, 0.05, 100.0));
+  if (args.has("icp-normal-min-spread")) {
+    vn.min_spread_ratio = static_cast<float>(args.real("icp-normal-min-spread", vn.min_spread_ratio, 0.0, 1.0));
+  }
+  if (args.has("icp-normal-voxels")) {
+    vn.neighbour_voxels = static_cast<std::size_t>(args.integer("icp-normal-voxels", 8, 1, 4096));
   }
   return o;
 }

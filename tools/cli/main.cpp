@@ -49,11 +49,14 @@ const char* kOdometryUsage =
     "              [--first N] [--last M] [--skip K] [--replace FRAME:SCAN] [--max-gap N] [--deskew] [--json OUT]\n"
     "              [--weights F] [pipeline options]   (docs/odometry.md)\n";
 const char* kPipelineUsage =
-    "pipeline options: --preset kitti|paper --K n --fine-K n --steps S --clusters J --levels 1024,1024\n"
+    "pipeline options: --preset kitti|paper|odometry (odometry: its default) --K n --fine-K n --steps S --clusters J --levels 1024,1024\n"
     "                  --radius R (FPFH, m; slow beyond 5) --only-coarse --no-gmm --no-ground-mask --ground-band M\n"
     "                  --cliques N (coarse answers found) --hypotheses N (of them refined)\n"
     "                  --support-gate M (ranking them) --icp-normal-radius R --icp-normal-neighbours N\n"
     "                  --icp-target-points N (refinement targets, an even stride; 0: all)\n"
+    "                  --icp-normals voxels|points (target normals: per voxel of edge\n"
+    "                  --icp-normal-voxel M pooling the --icp-normal-voxels N nearest, or per point;\n"
+    "                  --icp-normal-min-spread R: no normal where a voxel's neighbourhood is a line)\n"
     "                  --min-consistent N --retry-K n (0: no retry) --seed S\n"
     "                  --fine-state real|zero|noise (what F_f sees as C_t; zero/noise are ablations)\n"
     "                  --verify-confidence C --verify-inliers R --verify-structure R --verify-weak R\n"

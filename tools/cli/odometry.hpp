@@ -123,7 +123,7 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
   odometry_options.max_gap = static_cast<int>(args.integer("max-gap", 5, 0, 1 << 20));
   odometry_options.deskew.enabled = args.flag("deskew");
 
-  const ModelPipeline pipeline(load_model(resolve_model_path(args)), pipeline_options(args));
+  const ModelPipeline pipeline(load_model(resolve_model_path(args)), pipeline_options(args, "odometry"));
   check_pipeline_options(pipeline);
   Odometry<ModelPipeline> odometry(pipeline, odometry_options);
 

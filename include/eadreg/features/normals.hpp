@@ -284,6 +284,31 @@ inline Eigen::Vector3f towards_viewpoint(const Eigen::Vector3f& at, const Eigen:
 
 }  // namespace detail
 
+/// PCA of a neighbourhood of `n` points given its (biased) covariance; `at`
+/// is where the normal is attached (only for its orientation).
+inline LocalShape shape_from_covariance(const Eigen::Matrix3d& cov, std::size_t n, const Eigen::Vector3f& at,
+                                        const Eigen::Vector3f& viewpoint = Eigen::Vector3f::Zero()) {
+  LocalShape shape;
+  shape.neighbours = n;
+  if (n < 3) {
+    shape.normal = detail::towards_viewpoint(at, viewpoint);
+    return shape;
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
+  solver.computeDirect(cov);
+  Eigen::Vector3d normal = solver.eigenvectors().col(0);
+  const double length = normal.norm();
+  if (!(length > 0.0) || !normal.allFinite()) {
+    shape.normal = detail::towards_viewpoint(at, viewpoint);
+  } else {
+    normal /= length;
+    if (normal.dot((viewpoint - at).cast<double>()) < 0.0) normal = -normal;
+    shape.normal = normal.cast<float>();
+  }
+  shape.eigenvalues = solver.eigenvalues().cwiseMax(0.0).cast<float>();
+  return shape;
+}
+
 /// PCA of the points `idx[0..n)` of `points`; `at` is where the normal is
 /// attached (used only for its orientation towards `viewpoint`).
 inline LocalShape local_shape(const Points3f& points, const std::uint32_t* idx, std::size_t n,
@@ -319,19 +344,7 @@ inline LocalShape local_shape(const Points3f& points, const std::uint32_t* idx, 
   cov(0, 1) = cov(1, 0) = sxy * inv - mx * my;
   cov(0, 2) = cov(2, 0) = sxz * inv - mx * mz;
   cov(1, 2) = cov(2, 1) = syz * inv - my * mz;
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
-  solver.computeDirect(cov);
-  Eigen::Vector3d normal = solver.eigenvectors().col(0);
-  const double length = normal.norm();
-  if (!(length > 0.0) || !normal.allFinite()) {
-    shape.normal = detail::towards_viewpoint(at, viewpoint);
-  } else {
-    normal /= length;
-    if (normal.dot((viewpoint - at).cast<double>()) < 0.0) normal = -normal;
-    shape.normal = normal.cast<float>();
-  }
-  shape.eigenvalues = solver.eigenvalues().cwiseMax(0.0).cast<float>();
-  return shape;
+  return shape_from_covariance(cov, n, at, viewpoint);
 }
 
 /// Local shape of the dense neighbourhood around an arbitrary position.

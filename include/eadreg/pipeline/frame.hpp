@@ -12,7 +12,7 @@
 //   lazily, on the first register_frames that needs it (or complete_frame):
 //     the superpoint levels and their descriptors (only the global path
 //     needs them: FPFH is most of a pair's time), and the refinement normals
-//     and weak direction of a target (48 nearest within 3 m, once per frame
+//     and weak direction of a target (pooled 1 m voxel moments, once per frame
 //     however many sources are registered to it).
 #include <cstddef>
 #include <cstdint>

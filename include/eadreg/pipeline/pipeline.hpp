@@ -29,6 +29,7 @@
 #include "eadreg/features/ground.hpp"
 #include "eadreg/features/learned_backbone.hpp"
 #include "eadreg/features/normals.hpp"
+#include "eadreg/features/voxel_normals.hpp"
 #include "eadreg/gmm/bgmm_filter.hpp"
 #include "eadreg/pipeline/frame.hpp"
 #include "eadreg/pipeline/model.hpp"
@@ -101,12 +102,21 @@ struct FineStageOptions {
   FineState state = FineState::denoised;  ///< zero / fresh_noise: ablations that blind F_f to C_t
 };
 
+/// How the refinement's target normals are estimated.
+enum class RefinementNormals {
+  nearest_points,  ///< PCA of each target's neighbourhood (`DenseStageOptions::normals`)
+  voxel_moments    ///< PCA per coarse voxel of pooled moments (`DenseStageOptions::voxel_normals`)
+};
+
 /// The dense refinement and its final check (not in the paper).
 struct DenseStageOptions {
   bool enabled = true;  ///< point-to-plane ICP after the fine stage
-  /// Target normals: the 48 nearest within 3 m, enough to span several
-  /// sparse VLP-16 rings (docs/pipeline.md).
-  NormalOptions normals{Neighbourhood{3.0f, 48}};
+  /// Target normals: pooled moments of the 8 nearest 1 m voxels (within
+  /// 3 m), or per point from the 48 nearest within 3 m, either enough to span
+  /// several sparse VLP-16 rings (docs/pipeline.md).
+  RefinementNormals normal_method = RefinementNormals::voxel_moments;
+  VoxelNormalOptions voxel_normals{};
+  NormalOptions normals{Neighbourhood{3.0f, 48}};  ///< used when normal_method is nearest_points
   /// Target points of the refinement and its checks: an even stride through
   /// the target's dense cloud down to at most this many (0: all). Their
   /// normals still come from every dense point (docs/pipeline.md).
@@ -333,12 +343,10 @@ class Pipeline {
   /// throws invalid_argument on an empty cloud or NaN/Inf coordinates.
   template <class Cloud>
   Frame describe_frame(const Cloud& cloud) const {
-    const Points3d input = to_points3d(cloud);
-    require_finite_cloud(input.cast<float>(), 1, "describe_frame");
+    const Eigen::Vector3d centroid = checked_centroid(cloud, "describe_frame");
     validate_options();
-    Eigen::Vector3d origin = input.rowwise().mean();
-    if (origin.norm() <= options.input.recentre_beyond_m) origin.setZero();
-    return describe_local(static_cast<Points3f>((input.colwise() - origin).cast<float>()), origin);
+    const Eigen::Vector3d origin = centroid.norm() <= options.input.recentre_beyond_m ? Eigen::Vector3d::Zero() : centroid;
+    return describe_local(shifted_points(cloud, origin), origin);
   }
 
   /// Computes a frame's lazy parts now (superpoints, descriptors, and the
@@ -373,17 +381,14 @@ class Pipeline {
   /// Describes both clouds and calls register_frames.
   template <class SourceCloud, class TargetCloud>
   RegistrationResult register_pair(const SourceCloud& source, const TargetCloud& target) const {
-    const Points3d source_input = to_points3d(source);
-    const Points3d target_input = to_points3d(target);
-    // As float: NaN, Inf and doubles beyond float's range are rejected alike.
-    require_finite_cloud(source_input.cast<float>(), 1, "register_pair (source)");
-    require_finite_cloud(target_input.cast<float>(), 1, "register_pair (target)");
+    checked_centroid(source, "register_pair (source)");
+    const Eigen::Vector3d target_centroid = checked_centroid(target, "register_pair (target)");
     validate_options();
     // Both clouds shift by the target's centroid (docs/pipeline.md).
-    Eigen::Vector3d offset = target_input.rowwise().mean();
-    if (offset.norm() <= options.input.recentre_beyond_m) offset.setZero();
-    const Points3f source_points = (source_input.colwise() - offset).cast<float>();
-    const Points3f target_points = (target_input.colwise() - offset).cast<float>();
+    const Eigen::Vector3d offset =
+        target_centroid.norm() <= options.input.recentre_beyond_m ? Eigen::Vector3d::Zero() : target_centroid;
+    const Points3f source_points = shifted_points(source, offset);
+    const Points3f target_points = shifted_points(target, offset);
     const auto start = std::chrono::steady_clock::now();
     Frame frames[2];
     const Points3f* raw[2] = {&source_points, &target_points};
@@ -411,6 +416,40 @@ class Pipeline {
   }
 
  private:
+  // A user's cloud is read twice through cloud_traits (this check, then
+  // shifted_points) rather than copied to double once: on a 120k-point scan
+  // the copy's fresh pages cost more than the arithmetic.
+
+  /// Throws invalid_argument on an empty cloud or a point that is not finite
+  /// in float (NaN, Inf and doubles beyond float's range alike); returns the
+  /// centroid in double.
+  template <class Cloud>
+  static Eigen::Vector3d checked_centroid(const Cloud& cloud, const std::string& what) {
+    const std::size_t n = cloud_size(cloud);
+    if (n < 1) throw invalid_argument(what + ": expected at least 1 points, found 0");
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3d p = cloud_traits<Cloud>::point(cloud, i).template cast<double>();
+      if (!p.cast<float>().allFinite()) {
+        throw invalid_argument(what + ": point " + std::to_string(i) + " has a NaN or infinite coordinate");
+      }
+      sum += p;
+    }
+    return sum / static_cast<double>(n);
+  }
+
+  /// The cloud minus `origin` (subtracted in double), in float.
+  template <class Cloud>
+  static Points3f shifted_points(const Cloud& cloud, const Eigen::Vector3d& origin) {
+    const std::size_t n = cloud_size(cloud);
+    Points3f out(3, static_cast<Eigen::Index>(n));
+    for (std::size_t i = 0; i < n; ++i) {
+      out.col(static_cast<Eigen::Index>(i)) =
+          (cloud_traits<Cloud>::point(cloud, i).template cast<double>() - origin).template cast<float>();
+    }
+    return out;
+  }
+
   /// Preprocessing of a cloud already shifted by `origin`; levels and normals come later.
   Frame describe_local(const Points3f& points, const Eigen::Vector3d& origin) const {
     const auto start = std::chrono::steady_clock::now();
@@ -443,7 +482,12 @@ class Pipeline {
     CloudFeatures& c = f.features;
     const auto cap = static_cast<Eigen::Index>(options.dense.max_target_points);
     if (cap > 0 && c.dense.cols() > cap) c.refinement_subset_tree = std::make_unique<KdTree3f>(stride_subset(c.dense, cap));
-    c.refinement_normals = estimate_normals_at(*c.dense_tree, c.refinement_tree().points(), options.dense.normals, options.threads);
+    if (options.dense.normal_method == RefinementNormals::voxel_moments) {
+      // Every dense point's normal; the same stride as the targets keeps theirs.
+      c.refinement_normals = stride_subset(estimate_voxel_normals(c.dense, options.dense.voxel_normals, options.threads), cap);
+    } else {
+      c.refinement_normals = estimate_normals_at(*c.dense_tree, c.refinement_tree().points(), options.dense.normals, options.threads);
+    }
     c.weak_direction = least_constrained_direction(c.refinement_normals);
     f.normals_ready = true;
     f.lazy_ms += detail::elapsed_ms(start);
@@ -851,6 +895,10 @@ class Pipeline {
     if (!(options.coarse.support_gate_m > 0.0)) throw invalid_argument("Pipeline: coarse.support_gate_m must be > 0");
     if (options.coarse.retry_k < 0) throw invalid_argument("Pipeline: coarse.retry_k must be >= 0");
     DenseVerifier{options.dense.check}.validate();
+    require_valid_neighbourhood(options.dense.normals.neighbourhood, "Pipeline: dense.normals");
+    if (options.dense.normal_method == RefinementNormals::voxel_moments) {
+      require_valid(options.dense.voxel_normals, "Pipeline: dense.voxel_normals");
+    }
     if (!(options.input.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: input.recentre_beyond_m must be >= 0");
     if (!(options.input.min_scene_std_m >= 0.0)) throw invalid_argument("Pipeline: input.min_scene_std_m must be >= 0");
     validate_levels();

@@ -18,6 +18,17 @@ inline PipelineOptions kitti() {
   return o;
 }
 
+/// `kitti()` for frame-to-frame registration (a SLAM frontend, Odometry<>):
+/// the refinement ignores target voxels whose neighbourhood is a line (one
+/// scan ring), whose tilted normals pitch every step the same way. Measured
+/// over 200-frame simulated sequences it cut the drift of every sensor's
+/// rotation, and on 10-frame pairs it cost accuracy (docs/pipeline.md).
+inline PipelineOptions odometry() {
+  PipelineOptions o = kitti();
+  o.dense.voxel_normals.min_spread_ratio = 0.2f;
+  return o;
+}
+
 /// The paper's pipeline only: coarse predictor + weighted SVD, DDIM fine
 /// stage, at the levels the model was trained with; the final check is the
 /// superpoint verifier (solver/superpoint_verifier.hpp), since there is no

@@ -43,6 +43,7 @@ struct VoxelGridResult {
   Points3f points;                           // 3 x V: kept point (first) or centroid
   std::vector<std::uint32_t> first_indices;  // input index of each voxel's first point
   std::vector<std::uint32_t> counts;         // input points in each voxel
+  std::vector<std::uint32_t> voxel_of_point; // voxel of each input point
 };
 
 /// Largest number of voxels a cloud may span along one axis (21 bits each
@@ -96,6 +97,7 @@ inline VoxelGridResult voxel_grid(const Points3f& points, const VoxelGridParams&
   std::unordered_map<std::uint64_t, std::uint32_t> voxel_of_key;
   voxel_of_key.reserve(n / 2 + 1);
   VoxelGridResult result;
+  result.voxel_of_point.resize(n);
   std::vector<Eigen::Vector3d> sums;
   const bool centroid = params.mode == VoxelMode::centroid;
   for (std::size_t i = 0; i < n; ++i) {
@@ -113,6 +115,7 @@ inline VoxelGridResult voxel_grid(const Points3f& points, const VoxelGridParams&
       if (centroid) sums.emplace_back(Eigen::Vector3d::Zero());
     }
     ++result.counts[v];
+    result.voxel_of_point[i] = v;
     if (centroid) sums[v] += points.col(col).cast<double>();
   }
 

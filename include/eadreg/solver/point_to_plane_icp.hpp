@@ -42,8 +42,8 @@ struct PointToPlaneIcpOptions {
 struct PointToPlaneIcpResult {
   Transform T_target_source = Transform::Identity();
   int iterations = 0;
-  int correspondences = 0;  ///< at the last iteration
-  double inlier_ratio = 0.0;  ///< correspondences / source points
+  int correspondences = 0;  ///< at the last iteration: source points matched to a target plane
+  double inlier_ratio = 0.0;  ///< source points with a target within the gate (plane or not) / source points
   /// Correspondences on structure (target normal not near vertical) / source
   /// points. Ground points find a plane at any horizontal offset, so only
   /// these support the horizontal part of the answer.
@@ -72,7 +72,9 @@ class PointToPlaneIcp {
 
   /// Refines T_target_source so that source points land on the target's
   /// planes. `target_normals` are unit normals, one per column of
-  /// `target_tree.points()`.
+  /// `target_tree.points()`, or zero where the target has no plane (a line:
+  /// features/voxel_normals.hpp); such a target counts as an inlier but
+  /// constrains nothing.
   PointToPlaneIcpResult refine(const Points3f& source, const KdTree3f& target_tree, const Points3f& target_normals,
                                const Transform& T_target_source_initial) const {
     if (source.cols() < 6) throw invalid_argument("PointToPlaneIcp: source needs at least 6 points");
@@ -103,7 +105,7 @@ class PointToPlaneIcp {
       Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
       const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
       const Eigen::Vector3d t = T.topRightCorner<3, 1>();
-      int count = 0, structure = 0;
+      int count = 0, inliers = 0, structure = 0;
       double squared_sum = 0.0, weighted_squared_sum = 0.0;
       const float gate2 = static_cast<float>(gate * gate);
       for (Eigen::Index i = 0; i < n_source; i += stride) {
@@ -114,6 +116,8 @@ class PointToPlaneIcp {
         const std::uint32_t j = found->first;
         const Eigen::Vector3d q = target.col(j).cast<double>();
         const Eigen::Vector3d n = target_normals.col(j).cast<double>();
+        ++inliers;
+        if (n.squaredNorm() == 0.0) continue;
         const double r = n.dot(p - q);
         // Jacobian of n.(exp(w) p + dt - q) at w = 0: [p x n, n].
         Eigen::Matrix<double, 6, 1> J;
@@ -129,7 +133,7 @@ class PointToPlaneIcp {
       }
       result.iterations = it + 1;
       result.correspondences = count;
-      result.inlier_ratio = static_cast<double>(count) / static_cast<double>(visited);
+      result.inlier_ratio = static_cast<double>(inliers) / static_cast<double>(visited);
       result.structure_ratio = static_cast<double>(structure) / static_cast<double>(visited);
       result.rmse = count > 0 ? std::sqrt(squared_sum / count) : 0.0;
       if (count < 6) {
