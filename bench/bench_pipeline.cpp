@@ -182,7 +182,7 @@ BENCHMARK(BM_DenseVerifier)->Unit(benchmark::kMillisecond);
 /// the final check. The prior is the truth moved by 0.2 m and 0.5 deg, a
 /// constant-velocity guess's typical error on KITTI or worse.
 void BM_OdometryFrame(benchmark::State& state) {
-  const eadreg::LearnedPipeline pipeline(model(), eadreg::presets::kitti());
+  const eadreg::LearnedPipeline pipeline(model(), eadreg::presets::odometry());
   eadreg::Transform guess = pair().T_target_source;
   guess.topLeftCorner<3, 3>() = Eigen::AngleAxisd(eadreg::detail::degrees_to_radians(0.5), Eigen::Vector3d::UnitZ()).toRotationMatrix() *
                                 guess.topLeftCorner<3, 3>();
