@@ -7,7 +7,9 @@
 // included) within `radius`; their moments pooled (parallel-axis theorem) are
 // exactly the covariance of all the points in those voxels, so dense voxels
 // weigh as many points as they hold. Every point takes its voxel's normal,
-// flipped to face the viewpoint.
+// flipped to face the viewpoint. On a 16384-point KITTI cloud at 1 m voxels
+// this is ~3.5 k PCAs instead of 16384 searches of 48 neighbours
+// (docs/pipeline.md has the accuracy it keeps).
 //
 // A neighbourhood that is a line (one scan ring on the ground far from a
 // sparse sensor) has no plane: its smallest-eigenvalue direction is
@@ -16,9 +18,9 @@
 // which has moved with the vehicle, such tilts pitch every step the same way
 // (docs/pipeline.md: 13% drift on a simulated VLP-32C). Those voxels get a
 // zero normal, "no plane here", which every consumer of the refinement's
-// normals skips. On a 16384-point KITTI cloud at 1 m voxels
-// this is ~3.5 k PCAs instead of 16384 searches of 48 neighbours
-// (docs/pipeline.md has the accuracy it keeps).
+// normals skips (`min_spread_ratio`; 0, the default, keeps every normal).
+#include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -86,10 +88,13 @@ inline Points3f estimate_voxel_normals(const Points3f& cloud, const VoxelNormalO
 #endif
   {
     std::vector<std::uint32_t> idx(k);
-    std::vector<float> d2(idx.size());
-    // PCA of the pooled moments of the `kk` voxels nearest to `at` within `radius`.
-    const auto pooled_shape = [&](const Eigen::Vector3f& at, std::size_t kk, float radius) {
-      const std::size_t found = centroids.knn_within(at, kk, radius, idx.data(), d2.data());
+    std::vector<float> d2(k);
+#ifdef _OPENMP
+#pragma omp for schedule(static)
+#endif
+    for (Eigen::Index v = 0; v < static_cast<Eigen::Index>(voxels); ++v) {
+      const Eigen::Vector3f at = grid.points.col(v);
+      const std::size_t found = centroids.knn_within(at, k, options.radius, idx.data(), d2.data());
       // Pooled about the query voxel's centroid (offsets of a few metres: no
       // cancellation): sum of scatters plus n_j (c_j - at)(c_j - at)^T.
       double count = 0.0;
@@ -105,18 +110,9 @@ inline Points3f estimate_voxel_normals(const Points3f& cloud, const VoxelNormalO
       const Eigen::Vector3d mean = first / count;
       const Eigen::Matrix3d cov = second / count - mean * mean.transpose();
       // Oriented per point below; here only the axis matters.
-      return shape_from_covariance(cov, static_cast<std::size_t>(count), at, options.viewpoint);
-    };
-    const auto is_line = [&](const LocalShape& shape) {
-      return !shape.degenerate() && shape.eigenvalues(1) < options.min_spread_ratio * shape.eigenvalues(2);
-    };
-#ifdef _OPENMP
-#pragma omp for schedule(static)
-#endif
-    for (Eigen::Index v = 0; v < static_cast<Eigen::Index>(voxels); ++v) {
-      const Eigen::Vector3f at = grid.points.col(v);
-      const LocalShape shape = pooled_shape(at, k, options.radius);
-      voxel_normal[static_cast<std::size_t>(v)] = is_line(shape) ? Eigen::Vector3f::Zero() : shape.normal;
+      const LocalShape shape = shape_from_covariance(cov, static_cast<std::size_t>(count), at, options.viewpoint);
+      const bool line = !shape.degenerate() && shape.eigenvalues(1) < options.min_spread_ratio * shape.eigenvalues(2);
+      voxel_normal[static_cast<std::size_t>(v)] = line ? Eigen::Vector3f::Zero() : shape.normal;
     }
   }
 
