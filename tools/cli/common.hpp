@@ -190,7 +190,7 @@ inline PipelineOptions pipeline_options(const Args& args, const std::string& def
     vn.min_spread_ratio = static_cast<float>(args.real("icp-normal-min-spread", vn.min_spread_ratio, 0.0, 1.0));
   }
   if (args.has("icp-normal-voxels")) {
-    vn.neighbour_voxels = static_cast<std::size_t>(args.integer("icp-normal-voxels", 8, 1, 4096));
+    vn.neighbour_voxels = static_cast<std::size_t>(args.integer("icp-normal-voxels", static_cast<long long>(vn.neighbour_voxels), 1, 4096));
   }
   return o;
 }

@@ -115,9 +115,9 @@ class PointToPlaneIcp {
         if (!found) continue;
         const std::uint32_t j = found->first;
         const Eigen::Vector3d q = target.col(j).cast<double>();
-        const Eigen::Vector3d n = target_normals.col(j).cast<double>();
         ++inliers;
-        if (n.squaredNorm() == 0.0) continue;
+        if (!has_plane(target_normals.col(j))) continue;
+        const Eigen::Vector3d n = target_normals.col(j).cast<double>();
         const double r = n.dot(p - q);
         // Jacobian of n.(exp(w) p + dt - q) at w = 0: [p x n, n].
         Eigen::Matrix<double, 6, 1> J;

@@ -59,7 +59,7 @@ inline AnswerSupport answer_support(const Points3f& source, const Transform& T_t
     const auto found = target_tree.nearest_within(warped.col(i), gate2);
     if (!found) continue;
     const Eigen::Vector3f n = target_normals.col(found->first);
-    if (n.squaredNorm() == 0.0f) continue;  // no plane there (a line): no structure, faces nothing
+    if (!has_plane(n)) continue;  // no structure, faces nothing
     if (std::abs(n.z()) < max_normal_z) ++structure;
     if (facing_weight(n, weak_direction) >= min_facing_weight) ++along;
   }

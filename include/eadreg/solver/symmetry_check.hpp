@@ -115,7 +115,7 @@ class SymmetryCheck {
       if (!found) continue;
       const std::uint32_t j = found->first;
       const Eigen::Vector3f q = target_tree.points().col(j);
-      if (target_normals.col(j).squaredNorm() == 0.0f) continue;  // no plane there (a line)
+      if (!has_plane(target_normals.col(j))) continue;
       if (std::abs(target_normals.col(j).dot(upf)) > options.max_normal_vertical) continue;
       if (std::abs(target_normals.col(j).dot(p - q)) <= options.plane_gate_m) ++supported;
     }
