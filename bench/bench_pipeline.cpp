@@ -171,7 +171,7 @@ void BM_DenseVerifier(benchmark::State& state) {
       eadreg::PointToPlaneIcp{}.refine(s.dense, t.refinement_tree(), t.refinement_normals, pair().T_target_source);
   const eadreg::DenseVerifier verifier{eadreg::presets::kitti().dense.check};
   for (auto _ : state) {
-    benchmark::DoNotOptimize(verifier.check(icp, s.dense, t.refinement_tree(), t.refinement_normals, t.weak_direction));
+    benchmark::DoNotOptimize(verifier.check(icp, *s.dense_tree, t.refinement_tree(), t.refinement_normals, t.weak_direction));
   }
 }
 BENCHMARK(BM_DenseVerifier)->Unit(benchmark::kMillisecond);

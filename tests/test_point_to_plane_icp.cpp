@@ -151,14 +151,14 @@ TEST_CASE("weak_direction_support: a shift along a straight street keeps its wal
   along_street(0, 3) = 5.0;  // half the box spacing
   const Eigen::Vector2d weak = least_constrained_direction(normals);
 
-  CHECK(weak_direction_support(target, aligned, target, normals, weak, 0.3) > 0.9);
-  CHECK(weak_direction_support(target, along_street, target, normals, weak, 0.3) < 0.2);
+  CHECK(weak_direction_support(tree, aligned, target, normals, weak, 0.3) > 0.9);
+  CHECK(weak_direction_support(tree, along_street, target, normals, weak, 0.3) < 0.2);
   // The structure ratio cannot tell the two apart: the facades match either way.
   PointToPlaneIcpOptions one_step;
   one_step.max_iterations = 1;
   const PointToPlaneIcpResult shifted = PointToPlaneIcp(one_step).refine(target, tree, normals, along_street);
   CHECK(shifted.structure_ratio > 0.4);
-  CHECK_THROWS_AS(weak_direction_support(target, aligned, target, normals.leftCols(10), weak, 0.3), invalid_argument);
+  CHECK_THROWS_AS(weak_direction_support(tree, aligned, target, normals.leftCols(10), weak, 0.3), invalid_argument);
 }
 
 TEST_CASE("answer_support: ranks the right coarse answer above one off along the street or with only its ground",

@@ -89,7 +89,7 @@ TEST_CASE("dense verifier: the refined right answer passes, each failed check na
   const eadreg::PointToPlaneIcpResult right = eadreg::PointToPlaneIcp{}.refine(dense, tree, normals, shifted(0.2, -0.1, 0.05));
   REQUIRE_FALSE(right.degenerate);
   const eadreg::DenseVerifier verifier;
-  const eadreg::DenseCheck passed = verifier.check(right, dense, tree, normals, weak);
+  const eadreg::DenseCheck passed = verifier.check(right, tree, tree, normals, weak);
   INFO(passed.message);
   CHECK(passed.ok());
   CHECK(passed.weak_direction_support > 0.9);
@@ -98,27 +98,27 @@ TEST_CASE("dense verifier: the refined right answer passes, each failed check na
   // The same refinement with one measure below its threshold at a time.
   eadreg::PointToPlaneIcpResult unconstrained = right;
   unconstrained.degenerate = true;
-  const eadreg::DenseCheck free_direction = verifier.check(unconstrained, dense, tree, normals, weak);
+  const eadreg::DenseCheck free_direction = verifier.check(unconstrained, tree, tree, normals, weak);
   CHECK(free_direction.verdict == eadreg::DenseVerdict::unconstrained);
   CHECK(free_direction.message.find("unconstrained") != std::string::npos);
   eadreg::PointToPlaneIcpResult few = right;
   few.inlier_ratio = 0.05;
-  const eadreg::DenseCheck no_overlap = verifier.check(few, dense, tree, normals, weak);
+  const eadreg::DenseCheck no_overlap = verifier.check(few, tree, tree, normals, weak);
   CHECK(no_overlap.verdict == eadreg::DenseVerdict::low_support);
   CHECK(no_overlap.message.find("found a target surface") != std::string::npos);
   eadreg::PointToPlaneIcpResult ground_only = right;
   ground_only.structure_ratio = 0.01;
-  CHECK(verifier.check(ground_only, dense, tree, normals, weak).message.find("off the ground") != std::string::npos);
+  CHECK(verifier.check(ground_only, tree, tree, normals, weak).message.find("off the ground") != std::string::npos);
   // Lifted 6 m off every surface: nothing faces the weak direction any more
   // (the ratios are left as the refinement gave them, to reach this check).
   eadreg::PointToPlaneIcpResult lifted = right;
   lifted.T_target_source = shifted(0.0, 0.0, 6.0);
-  const eadreg::DenseCheck off = verifier.check(lifted, dense, tree, normals, weak);
+  const eadreg::DenseCheck off = verifier.check(lifted, tree, tree, normals, weak);
   CHECK(off.verdict == eadreg::DenseVerdict::low_support);
   CHECK(off.weak_direction_support < 0.01);
   CHECK(off.message.find("least constrained") != std::string::npos);
 
   eadreg::DenseVerifier bad;
   bad.options.support_gate_m = 0.0;
-  CHECK_THROWS_AS(bad.check(right, dense, tree, normals, weak), eadreg::invalid_argument);
+  CHECK_THROWS_AS(bad.check(right, tree, tree, normals, weak), eadreg::invalid_argument);
 }

@@ -810,7 +810,7 @@ class Pipeline {
     // Dense refinement on the preprocessed clouds (default preset only), then its verifier.
     const PointToPlaneIcpResult icp =
         dense_refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, r.T_target_source);
-    const DenseCheck check = DenseVerifier{options.dense.check}.check(icp, src.dense, tgt.refinement_tree(),
+    const DenseCheck check = DenseVerifier{options.dense.check}.check(icp, *src.dense_tree, tgt.refinement_tree(),
                                                                       tgt.refinement_normals, tgt.weak_direction);
     dense_ms += detail::elapsed_ms(t);
     r.T_target_source = icp.T_target_source;

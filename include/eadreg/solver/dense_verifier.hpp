@@ -47,14 +47,14 @@ struct DenseVerifier {
     if (!(options.support_gate_m > 0.0)) throw invalid_argument("DenseVerifier: support_gate_m must be > 0");
   }
 
-  /// Checks the refinement `icp` of `source_dense` against the target's
-  /// dense tree, its normals (one per point) and the least constrained
-  /// horizontal direction of those normals.
-  DenseCheck check(const PointToPlaneIcpResult& icp, const Points3f& source_dense, const KdTree3f& target_tree,
+  /// Checks the refinement `icp` of the source (its dense tree, in its own
+  /// frame) against the target's dense tree, its normals (one per point) and
+  /// the least constrained horizontal direction of those normals.
+  DenseCheck check(const PointToPlaneIcpResult& icp, const KdTree3f& source_tree, const KdTree3f& target_tree,
                    const Points3f& target_normals, const Eigen::Vector2d& weak_direction) const {
     validate();
     DenseCheck c;
-    c.weak_direction_support = weak_direction_support(source_dense, icp.T_target_source, target_tree.points(),
+    c.weak_direction_support = weak_direction_support(source_tree, icp.T_target_source, target_tree.points(),
                                                       target_normals, weak_direction, options.support_gate_m);
     const auto percent = [](double x) { return std::to_string(x * 100.0) + "%"; };
     if (icp.degenerate) {
@@ -73,7 +73,7 @@ struct DenseVerifier {
                   " support along the least constrained horizontal direction (a straight street?)";
     } else {
       const SymmetryCheckResult symmetry =
-          SymmetryCheck{options.symmetry}.check(source_dense, icp.T_target_source, target_tree, target_normals);
+          SymmetryCheck{options.symmetry}.check(source_tree.points(), icp.T_target_source, target_tree, target_normals);
       c.symmetry_margin = symmetry.margin;
       if (!symmetry.ok) {
         c.verdict = DenseVerdict::ambiguous;

@@ -25,8 +25,8 @@ struct PointToPlaneIcpOptions {
   /// A step below both is converged: the gate jumps to its final value for
   /// the last iteration (on every point), so a good start costs ~8
   /// iterations instead of all of them (docs/pipeline.md).
-  double convergence_rotation = 1e-4;        ///< radians per iteration
-  double convergence_translation = 1e-3;     ///< metres per iteration
+  double convergence_rotation = 3e-4;        ///< radians per iteration
+  double convergence_translation = 3e-3;     ///< metres per iteration
   /// Source points the iterations use (an even stride through the cloud; 0:
   /// all). The last iteration uses every point, so the ratios, the
   /// degeneracy test and the information describe the whole cloud.

@@ -8,6 +8,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/transform.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/search/kdtree.hpp"
 
@@ -76,21 +77,26 @@ inline AnswerSupport answer_support(const Points3f& source, const Transform& T_t
 /// metres. In a straight street the facades fix everything but the shift
 /// along the street; an answer off along it keeps its walls on walls (high
 /// structure_ratio) and loses only the few surfaces facing along the street
-/// (poles, car ends, cross streets), which this counts.
-inline double weak_direction_support(const Points3f& source, const Transform& T_target_source, const Points3f& target,
+/// (poles, car ends, cross streets), which this counts. The target points
+/// are carried into the source frame and looked up in the source's own tree
+/// (distances are the same), so no tree of the warped source is built.
+inline double weak_direction_support(const KdTree3f& source_tree, const Transform& T_target_source, const Points3f& target,
                                      const Points3f& target_normals, const Eigen::Vector2d& weak_direction,
                                      double gate) {
   if (target_normals.cols() != target.cols()) {
     throw invalid_argument("weak_direction_support: one normal per target point is needed");
   }
-  const KdTree3f warped_tree(transform_points(T_target_source, source));
+  const Transform T_source_target = inverse_rigid(T_target_source);
+  const Eigen::Matrix3d R = T_source_target.topLeftCorner<3, 3>();
+  const Eigen::Vector3d t = T_source_target.topRightCorner<3, 1>();
   const float gate2 = static_cast<float>(gate * gate);
   double supported = 0.0, total = 0.0;
   for (Eigen::Index j = 0; j < target.cols(); ++j) {
     const double w = facing_weight(target_normals.col(j), weak_direction);
     if (w < min_facing_weight) continue;
     total += w;
-    if (warped_tree.nearest_within(target.col(j), gate2)) supported += w;
+    const Eigen::Vector3f q = (R * target.col(j).cast<double>() + t).cast<float>();
+    if (source_tree.nearest_within(q, gate2)) supported += w;
   }
   return total > 0.0 ? supported / total : 0.0;
 }
