@@ -201,4 +201,12 @@ BENCHMARK(BM_OdometryFrame)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 
-BENCHMARK_MAIN();
+// As the CLI: freed work buffers stay in the process (core/memory.hpp).
+int main(int argc, char** argv) {
+  eadreg::retain_freed_memory();
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

@@ -13,6 +13,7 @@
 
 int main(int argc, char** argv) {
   try {
+    eadreg::retain_freed_memory();  // scan after scan: reuse the work buffers' pages (core/memory.hpp)
     const auto model = eadreg::Model::load(argc > 1 ? argv[1] : EADREG_DEMO_MODEL);
     eadreg::sim::SimConfig config;
     config.seed = argc > 2 ? std::stoull(argv[2]) : 7001;

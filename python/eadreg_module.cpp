@@ -501,6 +501,11 @@ PYBIND11_MODULE(eadreg, m) {
       "vertical_angle_correction: degrees of elevation added to every point; 0.205 for KITTI's recorded\n"
       "HDL-64E scans only (their intrinsic calibration error, docs/odometry.md).");
 
+  m.def("retain_freed_memory", &eadreg::retain_freed_memory,
+        "Keeps freed memory in the process (glibc): registration after registration reuses the work buffers'\n"
+        "pages instead of faulting them in again (~25% of a KITTI pair's time). Process-wide; returns False\n"
+        "where it has no effect (core/memory.hpp).");
+
   m.def(
       "rte_rre",
       [](py::handle T, py::handle T_gt) {

@@ -85,6 +85,20 @@ TEST_CASE("results are deterministic and the same with two threads", "[pipeline]
   CHECK(concurrent[1].T_target_source == a.T_target_source);
 }
 
+TEST_CASE("retain_freed_memory takes effect with glibc and changes no answer", "[pipeline]") {
+  const auto& pair = eadreg_test::suburban_pair();
+  const eadreg::Pipeline<> pipeline(fixture_model(), eadreg::presets::kitti());
+  const eadreg::RegistrationResult before = pipeline.register_pair(pair.source.xyz, pair.target.xyz);
+#if defined(__GLIBC__)
+  CHECK(eadreg::retain_freed_memory());
+#else
+  CHECK_FALSE(eadreg::retain_freed_memory());
+#endif
+  const eadreg::RegistrationResult after = pipeline.register_pair(pair.source.xyz, pair.target.xyz);
+  CHECK(after.T_target_source == before.T_target_source);
+  CHECK(after.status == before.status);
+}
+
 TEST_CASE("pipeline input checks", "[pipeline]") {
   const auto& pair = eadreg_test::suburban_pair();
   const eadreg::Points3f empty(3, 0);

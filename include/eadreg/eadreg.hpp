@@ -14,6 +14,7 @@
 #include <variant>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/memory.hpp"
 #include "eadreg/core/metrics.hpp"
 #include "eadreg/core/point_traits.hpp"
 #include "eadreg/core/transform.hpp"

@@ -221,6 +221,11 @@ def test_api(args):
     assert 0 < r.inlier_ratio <= 1 and 0 < r.structure_ratio <= 1 and 0 < r.weak_direction_support <= 1
     assert 0 < r.coarse_confidence <= 1 and r.source_points > 0 and r.target_kept > 0
 
+    # The allocator setting takes effect (Debian's glibc) and changes no answer.
+    assert eadreg.retain_freed_memory() is True
+    again = eadreg.align(source, eadreg.read_points(target_path))
+    assert np.array_equal(again.T_target_source, r.T_target_source)
+
     # A cloud too small to register is a status, not an exception.
     tiny = np.random.default_rng(1).uniform(-10, 10, (50, 3))
     small = eadreg.align(tiny, tiny, model=model)

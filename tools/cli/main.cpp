@@ -284,6 +284,7 @@ int main(int argc, char** argv) {
   // A file-size limit then fails the write (EFBIG, reported) instead of
   // killing the process with a truncated output.
   std::signal(SIGXFSZ, SIG_IGN);
+  eadreg::retain_freed_memory();
   std::vector<std::string> rest(argv + std::min(argc, 2), argv + argc);
   const std::string command = argc > 1 ? argv[1] : "";
   const bool help = std::find_if(rest.begin(), rest.end(), [](const std::string& a) { return a == "--help" || a == "-h"; }) != rest.end();
