@@ -89,7 +89,9 @@ TEST_CASE("retain_freed_memory takes effect with glibc and changes no answer", "
   const auto& pair = eadreg_test::suburban_pair();
   const eadreg::Pipeline<> pipeline(fixture_model(), eadreg::presets::kitti());
   const eadreg::RegistrationResult before = pipeline.register_pair(pair.source.xyz, pair.target.xyz);
-#if defined(__GLIBC__)
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  eadreg::retain_freed_memory();  // the sanitizers' allocators ignore mallopt
+#elif defined(__GLIBC__)
   CHECK(eadreg::retain_freed_memory());
 #else
   CHECK_FALSE(eadreg::retain_freed_memory());

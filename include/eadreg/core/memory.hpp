@@ -18,7 +18,7 @@ namespace eadreg {
 /// largest mmap threshold) come from the heap, and the heap is not trimmed
 /// until 1 GB is free at its top, so the resident size stays at its peak (a
 /// KITTI registration: ~25 MB). Returns false where it has no effect (not
-/// glibc, or glibc refused a setting).
+/// glibc, a sanitizer's allocator, or glibc refused a setting).
 inline bool retain_freed_memory() {
 #if defined(__GLIBC__)
   const bool mmap_set = mallopt(M_MMAP_THRESHOLD, 32 * 1024 * 1024) == 1;
