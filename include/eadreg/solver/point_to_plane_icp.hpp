@@ -23,7 +23,7 @@ struct PointToPlaneIcpOptions {
   double final_correspondence_distance = 0.3;  ///< the gate shrinks geometrically to this
   double huber_delta = 0.05;                 ///< metres; robust kernel on the plane residual
   /// A step below both is converged: the gate jumps to its final value for
-  /// the last iteration (on every point), so a good start costs ~8
+  /// the last iteration (on every point), so a good start costs ~5
   /// iterations instead of all of them (docs/pipeline.md).
   double convergence_rotation = 3e-4;        ///< radians per iteration
   double convergence_translation = 3e-3;     ///< metres per iteration
