@@ -88,7 +88,7 @@ void deskew_scan(const Cloud& cloud, const Transform& T_previous_current, const 
     if (!p.allFinite()) {
       throw invalid_argument("deskew_scan: point " + std::to_string(i) + " has a NaN or infinite coordinate");
     }
-    // Float is ample for a bin 1.5 mrad wide, and about twice as fast as double.
+    // Float is ample for a bin 1.5 mrad wide.
     const float azimuth = std::atan2(p.y(), p.x());
     const auto b = static_cast<std::size_t>(
         std::clamp(static_cast<int>((azimuth / static_cast<float>(2.0 * detail::kPi) + 0.5f) * bins), 0, bins - 1));
