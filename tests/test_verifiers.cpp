@@ -122,3 +122,34 @@ TEST_CASE("dense verifier: the refined right answer passes, each failed check na
   bad.options.support_gate_m = 0.0;
   CHECK_THROWS_AS(bad.check(right, tree, tree, normals, weak), eadreg::invalid_argument);
 }
+
+TEST_CASE("dense verifier: in open country the structure bar follows the target's own structure", "[verifier]") {
+  const eadreg::Points3f dense = yard();
+  const eadreg::KdTree3f tree(dense);
+  const eadreg::Points3f normals = eadreg::estimate_normals(tree, {eadreg::Neighbourhood{1.0f, 16}});
+  const Eigen::Vector2d weak = eadreg::least_constrained_direction(normals);
+  const eadreg::PointToPlaneIcpResult right = eadreg::PointToPlaneIcp{}.refine(dense, tree, normals, shifted(0.2, -0.1, 0.05));
+  // The yard is mostly ground: its walls and box are ~8% of the points.
+  Eigen::Index off_ground = 0;
+  for (Eigen::Index j = 0; j < normals.cols(); ++j) off_ground += std::abs(normals(2, j)) < 0.7f && normals.col(j).norm() > 0.5f;
+  CHECK(right.target_structure_share == Approx(static_cast<double>(off_ground) / dense.cols()));
+  CHECK(right.target_structure_share > 0.05);
+  CHECK(right.target_structure_share < 0.12);
+
+  const eadreg::DenseVerifier verifier;
+  CHECK(verifier.structure_threshold(0.1) == Approx(0.02));
+  CHECK(verifier.structure_threshold(0.9) == Approx(verifier.options.min_structure_ratio));
+  eadreg::PointToPlaneIcpResult open = right;
+  open.target_structure_share = 0.1;
+  open.structure_ratio = 0.03;  // below the fixed 6%, above 20% of the share
+  INFO(verifier.check(open, tree, tree, normals, weak).message);
+  CHECK(verifier.check(open, tree, tree, normals, weak).ok());
+  open.structure_ratio = 0.015;
+  CHECK(verifier.check(open, tree, tree, normals, weak).message.find("off the ground") != std::string::npos);
+  eadreg::DenseVerifier fixed_bar;
+  fixed_bar.options.min_structure_of_target_share = 0.0;
+  open.structure_ratio = 0.03;
+  CHECK(fixed_bar.check(open, tree, tree, normals, weak).verdict == eadreg::DenseVerdict::low_support);
+  fixed_bar.options.min_structure_of_target_share = -0.1;
+  CHECK_THROWS_AS(fixed_bar.check(open, tree, tree, normals, weak), eadreg::invalid_argument);
+}

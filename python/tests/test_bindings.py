@@ -219,6 +219,7 @@ def test_api(args):
     assert list(r.stage_times)[0] == "preprocess" and all(ms >= 0 for ms in r.stage_times.values())
     assert r.total_ms >= sum(r.stage_times.values()) * 0.99
     assert 0 < r.inlier_ratio <= 1 and 0 < r.structure_ratio <= 1 and 0 < r.weak_direction_support <= 1
+    assert 0 < r.target_structure_share <= 1
     assert 0 < r.coarse_confidence <= 1 and r.source_points > 0 and r.target_kept > 0
 
     # The allocator setting takes effect (Debian's glibc) and changes no answer.

@@ -266,6 +266,7 @@ int cmd_eval(const std::vector<std::string>& argv) {
       j.field("coarse_rte_m", coarse.rte_m).field("coarse_rre_deg", coarse.rre_deg);
       j.field("fine_confidence", o.result.fine_confidence);
       j.field("inlier_ratio", o.result.inlier_ratio).field("structure_ratio", o.result.structure_ratio);
+      j.field("target_structure_share", o.result.target_structure_share);
       j.field("weak_direction_support", o.result.weak_direction_support);
       j.field("symmetry_margin", o.result.symmetry_margin);
       j.field("dropped_non_finite", o.dropped_non_finite);

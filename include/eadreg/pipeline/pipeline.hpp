@@ -817,6 +817,7 @@ class Pipeline {
     r.information = icp.information;
     r.inlier_ratio = icp.inlier_ratio;
     r.structure_ratio = icp.structure_ratio;
+    r.target_structure_share = icp.target_structure_share;
     r.weak_direction_support = check.weak_direction_support;
     r.symmetry_margin = check.symmetry_margin;
     r.message = check.message;

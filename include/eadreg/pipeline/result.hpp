@@ -71,6 +71,7 @@ struct RegistrationResult {
   double inlier_ratio = 0.0;       ///< fraction of final correspondences within the inlier distance
   double weak_direction_support = 0.0;  ///< weak_direction_support() of the final answer (solver/support.hpp)
   double structure_ratio = 0.0;    ///< the same, counting only targets off the ground (walls, poles, cars)
+  double target_structure_share = 0.0;  ///< share of the target's refinement points off the ground (the bar's scale)
   double symmetry_margin = 0.0;    ///< SymmetryCheckResult::margin of the final answer (1: no alternative counted)
 
   int source_points = 0;           ///< after preprocessing

@@ -5,6 +5,7 @@
 // constrained direction, and it must be better supported than its symmetric
 // alternatives. Not part of the paper; what each threshold separates, as
 // measured: docs/result.md.
+#include <algorithm>
 #include <string>
 
 #include "eadreg/core/error.hpp"
@@ -19,6 +20,10 @@ namespace eadreg {
 struct DenseVerifierOptions {
   double min_inlier_ratio = 0.1;             ///< PointToPlaneIcpResult::inlier_ratio
   double min_structure_ratio = 0.06;         ///< PointToPlaneIcpResult::structure_ratio (off the ground)
+  /// In open scenes the bar drops to this fraction of the target's own
+  /// structure share (PointToPlaneIcpResult::target_structure_share) when
+  /// that is lower: min(min_structure_ratio, this * share); 0 keeps the fixed bar.
+  double min_structure_of_target_share = 0.2;
   double min_weak_direction_support = 0.15;  ///< weak_direction_support() within support_gate_m
   double support_gate_m = 0.3;
   SymmetryCheckOptions symmetry{};  ///< last: better supported than its 90/180-degree turns
@@ -45,6 +50,15 @@ struct DenseVerifier {
 
   void validate() const {
     if (!(options.support_gate_m > 0.0)) throw invalid_argument("DenseVerifier: support_gate_m must be > 0");
+    if (!(options.min_structure_of_target_share >= 0.0)) {
+      throw invalid_argument("DenseVerifier: min_structure_of_target_share must be >= 0");
+    }
+  }
+
+  /// The structure ratio an answer must reach on a target with `target_structure_share`.
+  double structure_threshold(double target_structure_share) const {
+    if (options.min_structure_of_target_share <= 0.0) return options.min_structure_ratio;
+    return std::min(options.min_structure_ratio, options.min_structure_of_target_share * target_structure_share);
   }
 
   /// Checks the refinement `icp` of the source (its dense tree, in its own
@@ -64,7 +78,7 @@ struct DenseVerifier {
     } else if (icp.inlier_ratio < options.min_inlier_ratio) {
       c.verdict = DenseVerdict::low_support;
       c.message = "only " + percent(icp.inlier_ratio) + " of the source points found a target surface";
-    } else if (icp.structure_ratio < options.min_structure_ratio) {
+    } else if (icp.structure_ratio < structure_threshold(icp.target_structure_share)) {
       c.verdict = DenseVerdict::low_support;
       c.message = "only " + percent(icp.structure_ratio) + " of the source points found a target surface off the ground";
     } else if (c.weak_direction_support < options.min_weak_direction_support) {

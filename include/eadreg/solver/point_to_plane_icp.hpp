@@ -48,6 +48,10 @@ struct PointToPlaneIcpResult {
   /// points. Ground points find a plane at any horizontal offset, so only
   /// these support the horizontal part of the answer.
   double structure_ratio = 0.0;
+  /// Target points on structure (a plane normal with |n_z| below
+  /// structure_max_normal_z) / target points: how much structure_ratio a
+  /// right answer can reach at all (open country: ~0.1, streets: ~0.5).
+  double target_structure_share = 0.0;
   double rmse = 0.0;          ///< point-to-plane, over correspondences, metres
   double min_information_eigenvalue = 0.0;  ///< of the normalised information matrix
   bool degenerate = false;
@@ -86,6 +90,13 @@ class PointToPlaneIcp {
     const Points3d source_d = source.cast<double>();
     const Points3f& target = target_tree.points();
     PointToPlaneIcpResult result;
+    Eigen::Index target_structure = 0;
+    for (Eigen::Index j = 0; j < target_normals.cols(); ++j) {
+      const Eigen::Vector3f n = target_normals.col(j);
+      if (has_plane(n) && std::abs(n.z()) < options.structure_max_normal_z) ++target_structure;
+    }
+    result.target_structure_share =
+        target.cols() > 0 ? static_cast<double>(target_structure) / static_cast<double>(target.cols()) : 0.0;
     Transform T = T_target_source_initial;
     const int iterations = std::max(1, options.max_iterations);
     const double shrink = iterations > 1 ? std::pow(options.final_correspondence_distance / options.max_correspondence_distance,
