@@ -13,7 +13,7 @@ work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 "$sim" --seed 77 --style suburban --sensor hdl64e --frames 16 --out "$work/sim" --quiet
 "$cli" dump --kitti "$work/sim" --seq 00 --out "$work/dump" --levels 1024,512,1024 --radius 2.0 2> "$work/dump.log"
-"$python" "$src/training/train.py" --train "$work/dump" --out "$work/model.eadw" --epochs 1 --batch 2 --threads 1 2> "$work/train.log" \
+"$python" "$src/training/train.py" --train "$work/dump" --out "$work/model.eadw" --epochs 1 --batch 2 --threads 1 --own-state 0.5 2> "$work/train.log" \
   || { cat "$work/train.log"; exit 1; }
 EADREG_GOLDEN="$work/model.golden.eadw" "$tests" "[golden]" --success
 scans="$work/sim/sequences/00/velodyne"

@@ -30,6 +30,10 @@ def main():
     a.add_argument('--wrong-beyond-m', type=float, default=None,
                    help='count answers more than this far off (RTE, m) as wrong too: a margin below the success '
                         'threshold for near misses the calibration pairs do not show')
+    a.add_argument('--slack', type=float, default=0.0,
+                   help='give up at most this fraction of the right answers that could pass, for the strictest '
+                        'thresholds (sum of threshold / median right value): keeps checks the calibration pairs '
+                        'never needed but unseen scenes may (docs/result.md)')
     args = a.parse_args()
     pairs = [p for path in args.evals for p in json.load(open(path))['per_pair'] if p.get('status') != 'error']
     values = np.array([[p[k] for k, _ in KEYS] for p in pairs])
@@ -39,16 +43,20 @@ def main():
         raise SystemExit(f'need right and wrong answers to calibrate, found {right.sum()} right of {len(pairs)}')
     # Candidate thresholds: 0 and quantiles of the right answers' values.
     grids = [np.unique(np.concatenate([[0.0], np.quantile(values[right, j], np.linspace(0, 1, 26))])) for j in range(len(KEYS))]
-    best = None
+    safe = []  # (right answers passing, combo) of every set that keeps each wrong answer out
     for combo in itertools.product(*grids):
         passes = (values >= np.array(combo)).all(axis=1)
-        if passes[~right].any():
-            continue
-        n = int(passes[right].sum())
-        if best is None or n > best[0] or (n == best[0] and sum(combo) < sum(best[1])):
-            best = (n, combo)
-    if best is None:
+        if not passes[~right].any():
+            safe.append((int(passes[right].sum()), combo))
+    if not safe:
         raise SystemExit('no threshold set keeps every wrong answer out')
+    most = max(n for n, _ in safe)
+    if args.slack > 0:
+        scale = np.maximum(np.median(values[right], axis=0), 1e-9)
+        best = max(((n, c) for n, c in safe if n >= (1 - args.slack) * most),
+                   key=lambda nc: (float((np.array(nc[1]) / scale).sum()), nc[0]))
+    else:
+        best = min(((n, c) for n, c in safe if n == most), key=lambda nc: sum(nc[1]))
     print(f'{len(pairs)} pairs, {right.sum()} right, {(~right).sum()} wrong; {best[0]} right answers pass, 0 wrong')
     for (field, key), value, j in zip(KEYS, best[1], range(len(KEYS))):
         wrong_max = values[~right, j].max()

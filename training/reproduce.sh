@@ -12,7 +12,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 work="$(realpath -m "${1:-$root/build/training}")"
 kitti="${KITTI_ROOT:-$root/../shared/data/kitti00}"
-epochs="${EPOCHS:-6}"
+epochs="${EPOCHS:-}"   # default: 8 for the learned model, 6 for FPFH
 python=/usr/bin/python3
 cd "$root"
 bash scripts/install-deps.sh
@@ -49,25 +49,28 @@ fi
 
 # The superpoint verifier's thresholds (docs/result.md): paper-preset evals
 # of the simulated calibration sets (seeds 2001-2004, 5301-5304, 5401-5404,
-# 5501-5504: never trained on; 1280 pairs, every sensor) and, with KITTI=1
+# 5501-5504, 5001-5004, 5901-5904: never trained on; 1920 pairs, every
+# sensor in every style) and, with KITTI=1
 # and when there, KITTI 00_train (as the shipped learned model; the FPFH one
 # is calibrated on the simulated sets alone); calibrate_verifier.py with
 # MARGIN writes them into MODEL.
 calibrate() {
   local model=$1 margin=$2 with_kitti=$3 evals=() i=0
-  if [ ! -f "$work/sim_calib16.done" ]; then
+  if [ ! -f "$work/sim_calib24.done" ]; then
     rm -rf "$work/sim_calib"
     for spec in "2001 suburban hdl64e" "2002 urban vlp32c" "2003 rural vlp16" "2004 parking os1_128" \
       "5301 suburban hdl64e" "5302 urban vlp32c" "5303 rural vlp16" "5304 parking os1_128" \
       "5401 suburban hdl64e" "5402 urban vlp32c" "5403 rural vlp16" "5404 parking os1_128" \
-      "5501 urban hdl64e" "5502 rural vlp32c" "5503 parking vlp16" "5504 suburban os1_128"; do
+      "5501 urban hdl64e" "5502 rural vlp32c" "5503 parking vlp16" "5504 suburban os1_128" \
+      "5001 rural hdl64e" "5002 parking vlp32c" "5003 suburban vlp16" "5004 urban os1_128" \
+      "5901 parking hdl64e" "5902 suburban vlp32c" "5903 urban vlp16" "5904 rural os1_128"; do
       set -- $spec
       "$sim" --seed $1 --style $2 --sensor $3 --frames 90 --gap 10 --out "$work/sim_calib" --sequence $(printf %02d $i) --quiet
       i=$((i + 1))
     done
-    touch "$work/sim_calib16.done"
+    touch "$work/sim_calib24.done"
   fi
-  for s in $(seq -w 0 15); do
+  for s in $(seq -w 0 23); do
     "$cli" eval --kitti "$work/sim_calib" --seq $s --preset paper --weights "$model" --json "$work/calib_$s.json" >/dev/null
     evals+=("$work/calib_$s.json")
   done
@@ -111,8 +114,8 @@ if [ "${FPFH:-0}" != 1 ]; then
     learned_sets+=("$work/learned_kitti")
   fi
   "$python" training/train.py --train "${learned_sets[@]}" --val "$work/learned_sim_val" --out "$work/eadreg.eadw" \
-    --backbone "$work/backbone.eadw" --augment-yaw 0 --epochs "$epochs" --batch 8 --threads "$(nproc)" --curves "$work/curves_learned.json"
-  calibrate "$work/eadreg.eadw" "--wrong-beyond-m 1.5" 1
+    --backbone "$work/backbone.eadw" --augment-yaw 0 --own-state 1.0 --steps 6 --epochs "${epochs:-8}" --batch 8 --threads "$(nproc)" --curves "$work/curves_learned.json"
+  calibrate "$work/eadreg.eadw" "--wrong-beyond-m 1.5 --slack 0.05" 1
   echo "model: $work/eadreg.eadw (copy it with its .golden.eadw to models/ to ship it)"
   exit 0
 fi
@@ -130,7 +133,7 @@ fi
 [ -d "$work/dump_kitti" ] && train_sets+=("$work/dump_kitti")
 train_sets+=("$work/dump_sim_train")
 "$python" training/train.py --train "${train_sets[@]}" --val "$work/dump_sim_val" --out "$work/eadreg-fpfh.eadw" \
-  --epochs "$epochs" --lr-step 2 --batch 8 --threads "$(nproc)" --curves "$work/curves.json"
+  --epochs "${epochs:-6}" --lr-step 2 --batch 8 --threads "$(nproc)" --curves "$work/curves.json"
 "$python" training/plot_curves.py "$work/curves.json" "$work/learning_curves.png"
 calibrate "$work/eadreg-fpfh.eadw" "" 0
 echo "model: $work/eadreg-fpfh.eadw (copy it with its .golden.eadw to models/ to ship it)"

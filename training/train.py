@@ -40,6 +40,8 @@ def parse_args():
     a.add_argument('--alpha', type=float, default=4.0, help='rotation loss weight (eq. 16)')
     a.add_argument('--aux', type=float, default=1.0, help='weight of the match and confidence losses')
     a.add_argument('--teacher', type=float, default=0.5, help='probability the fine stage starts from a perturbed GT')
+    a.add_argument('--own-state', type=float, default=0.0,
+                   help='probability that F_f is trained on the state its own earlier DDIM step hands it (docs/training.md)')
     a.add_argument('--c-gt', default='nearest', choices=('nearest', 'sinkhorn'),
                    help='C_gt of the fine stage (section 3.4): nearest candidate to the GT-warped source, or the OT plan')
     a.add_argument('--seed', type=int, default=1)
@@ -133,7 +135,7 @@ def run_batch(nets, batch, cfg, schedule, generator, train):
     fine_terms = []
     for level in levels[1:]:
         out = fine_diffusion_step(fine_net, batch, level, cfg['K_fine'], R, t, schedule, cfg['time_dim'],
-                                  cfg['logit_scale'], generator, cfg['c_gt'])
+                                  cfg['logit_scale'], generator, cfg['c_gt'], cfg.get('own_state', 0.0))
         fine_terms.append(fine_losses(out, batch, level, cfg, R_gt, t_gt))
         R, t = out['R'].detach(), out['t'].detach()
     loss = loss + sum(fine_terms) / len(fine_terms)
@@ -177,7 +179,7 @@ def main():
           f'loaded in {time.time() - t0:.0f} s', file=sys.stderr)
     cfg = {'levels': levels, 'K_coarse': args.K_coarse, 'K_fine': args.K_fine, 'alpha': args.alpha, 'aux': args.aux,
            'teacher': args.teacher, 'time_dim': args.time_dim, 'logit_scale': args.logit_scale, 'steps': args.steps,
-           'c_gt': args.c_gt}
+           'c_gt': args.c_gt, 'own_state': args.own_state}
     schedule = {'alpha_bar': ddim.alpha_bar(args.T, args.schedule)}
     coarse_net = CorrespondenceNet(features.coarse_channels(D))
     fine_net = CorrespondenceNet(1 + args.time_dim + features.fine_channels(D))

@@ -105,18 +105,40 @@ def fine_stage(net, batch, level, K, R, t, schedule, E, logit_scale, S, eta=0.0,
     return R, t
 
 
-def fine_diffusion_step(net, batch, level, K, R, t, schedule, E, logit_scale, generator, gt_mode='nearest'):
+def fine_diffusion_step(net, batch, level, K, R, t, schedule, E, logit_scale, generator, gt_mode='nearest',
+                        own_state=0.0):
     """One training step of the denoiser (eq. 20): candidates fixed by the
     start transform (R, t), t ~ U{1..T} per pair, the forward process
     C_t = sqrt(ᾱ_t) C_gt + sqrt(1 - ᾱ_t) ε on C_gt mapped to [-1, 1], and F_f
-    predicting Ĉ_0. Returns the step's output with 'c_gt' added."""
+    predicting Ĉ_0. Returns the step's output with 'c_gt' added.
+
+    With probability `own_state` per pair, F_f sees instead the state the
+    sampler would hand it (docs/training.md, exposure bias): a first step
+    without gradient at a later time t' ~ U{t+1..T} from the forward process
+    gives Ĉ_0' and a new transform; C_t is the DDIM update (Algorithm 1, lines 9-10) of that
+    state to t, and F_f runs at t with the new transform, as in Algorithm 1."""
     abar = schedule['alpha_bar']
+    T = len(abar)
     idx = fine_candidates(batch, level, K, R, t)
     c_gt = 2 * gt_correspondence(batch, level, idx, gt_mode) - 1
     B = idx.shape[0]
-    t_steps = torch.randint(0, len(abar), (B,), generator=generator)  # index t-1 of t ~ U{1..T}
+    t_steps = torch.randint(0, T, (B,), generator=generator)  # index t-1 of t ~ U{1..T}
     a = abar[t_steps].float().view(B, 1, 1)
     c_t = a.sqrt() * c_gt + (1 - a).sqrt() * torch.randn(c_gt.shape, generator=generator)
+    own = (torch.rand(B, generator=generator) < own_state) & (t_steps < T - 1)
+    if bool(own.any()):
+        t_prev = t_steps + 1 + (torch.rand(B, generator=generator) * (T - 1 - t_steps).float()).long()
+        t_prev = torch.where(own, t_prev.clamp(max=T - 1), t_steps)
+        a_prev = abar[t_prev].float().view(B, 1, 1)
+        x_prev = a_prev.sqrt() * c_gt + (1 - a_prev).sqrt() * torch.randn(c_gt.shape, generator=generator)
+        with torch.no_grad():
+            first = fine_step(net, batch, level, idx, R, t, x_prev, t_prev.tolist(), E, logit_scale)
+        eps = (x_prev - a_prev.sqrt() * first['c0']) / (1 - a_prev).clamp_min(1e-12).sqrt()
+        x_own = a.sqrt() * first['c0'] + (1 - a).sqrt() * eps  # deterministic DDIM (eta = 0)
+        m = own.view(B, 1, 1)
+        c_t = torch.where(m, x_own, c_t)
+        R = torch.where(m, first['R'], R)
+        t = torch.where(own.view(B, 1), first['t'], t)
     out = fine_step(net, batch, level, idx, R, t, c_t, t_steps.tolist(), E, logit_scale)
     out.update({'idx': idx, 'c_gt': c_gt, 'x_t': c_t})
     return out
