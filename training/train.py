@@ -135,7 +135,7 @@ def run_batch(nets, batch, cfg, schedule, generator, train):
     fine_terms = []
     for level in levels[1:]:
         out = fine_diffusion_step(fine_net, batch, level, cfg['K_fine'], R, t, schedule, cfg['time_dim'],
-                                  cfg['logit_scale'], generator, cfg['c_gt'], cfg.get('own_state', 0.0))
+                                  cfg['logit_scale'], generator, cfg['c_gt'], cfg['own_state'])
         fine_terms.append(fine_losses(out, batch, level, cfg, R_gt, t_gt))
         R, t = out['R'].detach(), out['t'].detach()
     loss = loss + sum(fine_terms) / len(fine_terms)
