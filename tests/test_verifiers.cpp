@@ -44,6 +44,16 @@ eadreg::Transform shifted(double x, double y, double z) {
   return T;
 }
 
+/// The yard, its normals and weak direction, and the refinement of a
+/// right answer started 0.23 m off: the dense verifier's inputs.
+struct RefinedYard {
+  eadreg::Points3f dense = yard();
+  eadreg::KdTree3f tree{dense};
+  eadreg::Points3f normals = eadreg::estimate_normals(tree, {eadreg::Neighbourhood{1.0f, 16}});
+  Eigen::Vector2d weak = eadreg::least_constrained_direction(normals);
+  eadreg::PointToPlaneIcpResult right = eadreg::PointToPlaneIcp{}.refine(dense, tree, normals, shifted(0.2, -0.1, 0.05));
+};
+
 }  // namespace
 
 TEST_CASE("superpoint verifier: the right answer passes", "[verifier]") {
@@ -82,11 +92,8 @@ TEST_CASE("superpoint verifier: wrong answers and distrusted ones are rejected",
 }
 
 TEST_CASE("dense verifier: the refined right answer passes, each failed check names itself", "[verifier]") {
-  const eadreg::Points3f dense = yard();
-  const eadreg::KdTree3f tree(dense);
-  const eadreg::Points3f normals = eadreg::estimate_normals(tree, {eadreg::Neighbourhood{1.0f, 16}});
-  const Eigen::Vector2d weak = eadreg::least_constrained_direction(normals);
-  const eadreg::PointToPlaneIcpResult right = eadreg::PointToPlaneIcp{}.refine(dense, tree, normals, shifted(0.2, -0.1, 0.05));
+  const RefinedYard scene;
+  const auto& [dense, tree, normals, weak, right] = scene;
   REQUIRE_FALSE(right.degenerate);
   const eadreg::DenseVerifier verifier;
   const eadreg::DenseCheck passed = verifier.check(right, tree, tree, normals, weak);
@@ -124,11 +131,8 @@ TEST_CASE("dense verifier: the refined right answer passes, each failed check na
 }
 
 TEST_CASE("dense verifier: in open country the structure bar follows the target's own structure", "[verifier]") {
-  const eadreg::Points3f dense = yard();
-  const eadreg::KdTree3f tree(dense);
-  const eadreg::Points3f normals = eadreg::estimate_normals(tree, {eadreg::Neighbourhood{1.0f, 16}});
-  const Eigen::Vector2d weak = eadreg::least_constrained_direction(normals);
-  const eadreg::PointToPlaneIcpResult right = eadreg::PointToPlaneIcp{}.refine(dense, tree, normals, shifted(0.2, -0.1, 0.05));
+  const RefinedYard scene;
+  const auto& [dense, tree, normals, weak, right] = scene;
   // The yard is mostly ground: its walls and box are ~8% of the points.
   Eigen::Index off_ground = 0;
   for (Eigen::Index j = 0; j < normals.cols(); ++j) off_ground += std::abs(normals(2, j)) < 0.7f && normals.col(j).norm() > 0.5f;

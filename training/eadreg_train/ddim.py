@@ -27,10 +27,13 @@ def sampling_timesteps(T, S):
 
 
 def ddim_step(x_t, x0_hat, abar_t, abar_prev, eta=0.0, noise=None):
-    """One DDIM update (Algorithm 1, lines 9-10, standard form)."""
-    eps = (x_t - math.sqrt(abar_t) * x0_hat) / math.sqrt(max(1 - abar_t, 1e-12))
-    sigma = eta * math.sqrt(max((1 - abar_prev) / (1 - abar_t) * (1 - abar_t / abar_prev), 0.0))
-    x = math.sqrt(abar_prev) * x0_hat + math.sqrt(max(1 - abar_prev - sigma ** 2, 0.0)) * eps
-    if sigma > 0 and noise is not None:
+    """One DDIM update (Algorithm 1, lines 9-10, standard form). abar_t and
+    abar_prev are floats (one step of the sampler) or tensors that broadcast
+    against x_t (one timestep per pair, as in training)."""
+    abar_t, abar_prev = (a if torch.is_tensor(a) else torch.tensor(a, dtype=torch.float64) for a in (abar_t, abar_prev))
+    eps = (x_t - abar_t.sqrt() * x0_hat) / (1 - abar_t).clamp_min(1e-12).sqrt()
+    sigma = eta * ((1 - abar_prev) / (1 - abar_t) * (1 - abar_t / abar_prev)).clamp_min(0.0).sqrt()
+    x = abar_prev.sqrt() * x0_hat + (1 - abar_prev - sigma ** 2).clamp_min(0.0).sqrt() * eps
+    if eta > 0 and noise is not None:
         x = x + sigma * noise
     return x

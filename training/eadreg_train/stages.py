@@ -133,8 +133,7 @@ def fine_diffusion_step(net, batch, level, K, R, t, schedule, E, logit_scale, ge
         x_prev = a_prev.sqrt() * c_gt + (1 - a_prev).sqrt() * torch.randn(c_gt.shape, generator=generator)
         with torch.no_grad():
             first = fine_step(net, batch, level, idx, R, t, x_prev, t_prev.tolist(), E, logit_scale)
-        eps = (x_prev - a_prev.sqrt() * first['c0']) / (1 - a_prev).clamp_min(1e-12).sqrt()
-        x_own = a.sqrt() * first['c0'] + (1 - a).sqrt() * eps  # deterministic DDIM (eta = 0)
+        x_own = ddim.ddim_step(x_prev, first['c0'], a_prev, a)  # deterministic (eta = 0)
         m = own.view(B, 1, 1)
         c_t = torch.where(m, x_own, c_t)
         R = torch.where(m, first['R'], R)
