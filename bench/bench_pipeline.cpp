@@ -104,7 +104,7 @@ void BM_CoarsePredictor(benchmark::State& state) {
 }
 BENCHMARK(BM_CoarsePredictor)->Unit(benchmark::kMillisecond);
 
-/// One fine level of Algorithm 1.
+/// One fine level of Algorithm 1 (the shipped model runs S = 6).
 void BM_DdimLoop(benchmark::State& state) {
   const eadreg::CloudFeatures& s = described().source.features;
   const eadreg::CloudFeatures& t = described().target.features;
@@ -121,7 +121,7 @@ void BM_DdimLoop(benchmark::State& state) {
                                                   model()->fine(), scheduler, settings, rng));
   }
 }
-BENCHMARK(BM_DdimLoop)->ArgName("S")->Arg(1)->Arg(3)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DdimLoop)->ArgName("S")->Arg(1)->Arg(3)->Arg(6)->Unit(benchmark::kMillisecond);
 
 /// The target normals of the dense refinement (once per target frame) at
 /// its 8192 target points: points:1 from the 48 nearest of all 16384,
