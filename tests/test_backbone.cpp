@@ -208,6 +208,17 @@ TEST_CASE("The pipeline picks its superpoints and descriptors from the learned b
     CHECK(d2 == 0.0f);
     CHECK(f.levels[0].uncertainties(j) == out.sigma(i));
   }
+  // The ground mask's normals: searched when the graph holds fewer neighbours
+  // (6) than their cap (32), else from the graph's tables, the same normals.
+  for (const std::size_t cap : {32, 5}) {
+    eadreg::LearnedPipeline capped(model, options);
+    capped.descriptor.normals.neighbourhood.max_neighbours = cap;
+    const eadreg::CloudFeatures described = capped.describe(cloud, 0);
+    REQUIRE(described.coarse_normals.cols() == 256);
+    const eadreg::Points3f searched =
+        eadreg::estimate_normals_at(*described.dense_tree, described.levels[0].points, capped.descriptor.normals);
+    CHECK((described.coarse_normals - searched).cwiseAbs().maxCoeff() < 1e-6f);
+  }
 
   // Each composition refuses the other's models, and ModelPipeline picks.
   CHECK_THROWS_WITH(eadreg::Pipeline<>(model, options), Catch::Contains("'learned'") && Catch::Contains("'fpfh'"));

@@ -509,6 +509,41 @@ TEST_CASE("ground superpoints: the horizontal surface at the ground level only",
   eadreg::GroundMaskOptions bad;
   bad.band_m = -1.0f;
   CHECK_THROWS_AS(eadreg::ground_superpoints(tree, queries, {}, bad), eadreg::invalid_argument);
+  // Given normals: the same mask; one normal per superpoint.
+  const eadreg::Points3f normals = eadreg::estimate_normals_at(tree, queries);
+  CHECK(eadreg::ground_superpoints(queries, normals, wide) == expected);
+  CHECK_THROWS_AS(eadreg::ground_superpoints(queries, normals.leftCols(13)), eadreg::invalid_argument);
+}
+
+TEST_CASE("normals_from_knn: the k-d tree's neighbourhoods from a k-nearest table", "[features][normals]") {
+  // A wall, a floor and a pole: neighbourhoods cut by the radius on the pole,
+  // by the cap on the surfaces.
+  std::vector<Eigen::Vector3f> pts;
+  add_grid(pts, -5.0f, 5.0f, -5.0f, 5.0f, 0.0f, false, 0.2f);
+  add_grid(pts, -5.0f, 5.0f, 0.0f, 3.0f, 5.0f, true, 0.2f);
+  for (float z = 0.5f; z < 4.0f; z += 0.25f) pts.emplace_back(-3.0f, -3.0f, z);
+  // Jittered, so that no two neighbours tie in distance.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> jitter(-0.03f, 0.03f);
+  for (Eigen::Vector3f& p : pts) p += Eigen::Vector3f(jitter(rng), jitter(rng), jitter(rng));
+  const eadreg::Points3f dense = to_matrix(pts);
+  const eadreg::KdTree3f tree(dense);
+  const eadreg::Points3f queries = dense(Eigen::all, Eigen::seq(0, dense.cols() - 1, 7));
+  Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic> knn;
+  Eigen::MatrixXf d2;
+  tree.knn_batch(queries, 40, knn, d2);
+  eadreg::NormalOptions options;
+  options.neighbourhood = {0.5f, 24};
+  const eadreg::Points3f expected = eadreg::estimate_normals_at(tree, queries, options);
+  CHECK((eadreg::normals_from_knn(dense, queries, knn, d2, options) - expected).cwiseAbs().maxCoeff() < 1e-6f);
+  // The table must hold the cap; shapes must agree; indices must be in the cloud.
+  options.neighbourhood.max_neighbours = 41;
+  CHECK_THROWS_AS(eadreg::normals_from_knn(dense, queries, knn, d2, options), eadreg::invalid_argument);
+  options.neighbourhood.max_neighbours = 0;
+  CHECK_THROWS_AS(eadreg::normals_from_knn(dense, queries, knn, d2, options), eadreg::invalid_argument);
+  options.neighbourhood.max_neighbours = 24;
+  CHECK_THROWS_AS(eadreg::normals_from_knn(dense, queries.leftCols(3), knn, d2, options), eadreg::invalid_argument);
+  CHECK_THROWS_AS(eadreg::normals_from_knn(dense.leftCols(10), queries, knn, d2, options), eadreg::invalid_argument);
 }
 
 TEST_CASE("degeneracy: lines, planes and tunnels are named, a room is not", "[features][degeneracy]") {

@@ -139,7 +139,7 @@ inline PipelineOptions pipeline_options(const Args& args, const std::string& def
   if (args.has("vertical-angle-correction")) args.real("vertical-angle-correction", 0.0, -10.0, 10.0);
   o.coarse.k = static_cast<int>(args.integer("K", 0, 1, 64));
   o.fine.k = static_cast<int>(args.integer("fine-K", 0, 1, 64));
-  o.fine.sampling_steps = static_cast<int>(args.integer("steps", 0, 1, 1000));
+  if (args.has("steps")) o.fine.sampling_steps = static_cast<int>(args.integer("steps", 0, 1, 1000));
   o.gmm.components = static_cast<int>(args.integer("clusters", 8, 1, 256));
   o.seed = static_cast<std::uint64_t>(args.integer("seed", 0, 0, (1LL << 62)));
   if (args.has("levels")) o.levels = parse_levels(args.get("levels", ""));

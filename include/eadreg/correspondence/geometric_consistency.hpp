@@ -133,17 +133,26 @@ class SpectralConsistency {
   /// Indices (into `compat`) of the largest greedy clique among active candidates.
   std::vector<int> largest_clique(const Eigen::MatrixXf& compat, const Eigen::VectorXf& active) const {
     const auto m = static_cast<int>(compat.rows());
-    Eigen::VectorXf v = active / std::sqrt(std::max(1.0f, active.sum()));
-    for (int it = 0; it < options.power_iterations; ++it) {
-      Eigen::VectorXf next = (compat * v).cwiseProduct(active);
-      const float norm = next.norm();
-      if (norm <= 0.0f) break;
-      v = next / norm;
-    }
     std::vector<int> by_eigen;
     for (int a = 0; a < m; ++a) {
       if (active(a) > 0.0f) by_eigen.push_back(a);
     }
+    // Power iteration on the active candidates only (inactive ones have
+    // v = 0): each next clique works on a smaller matrix. The matrix is
+    // symmetric, so one triangle is read.
+    const auto n_active = static_cast<Eigen::Index>(by_eigen.size());
+    const bool all_active = n_active == m;
+    const Eigen::MatrixXf active_compat = all_active ? Eigen::MatrixXf() : Eigen::MatrixXf(compat(by_eigen, by_eigen));
+    const Eigen::MatrixXf& a_compat = all_active ? compat : active_compat;
+    Eigen::VectorXf v_active = Eigen::VectorXf::Constant(n_active, 1.0f / std::sqrt(std::max(1.0f, static_cast<float>(n_active))));
+    for (int it = 0; it < options.power_iterations; ++it) {
+      Eigen::VectorXf next = a_compat.selfadjointView<Eigen::Upper>() * v_active;
+      const float norm = next.norm();
+      if (norm <= 0.0f) break;
+      v_active = next / norm;
+    }
+    Eigen::VectorXf v = Eigen::VectorXf::Zero(m);
+    for (Eigen::Index i = 0; i < n_active; ++i) v(by_eigen[static_cast<std::size_t>(i)]) = v_active(i);
     std::stable_sort(by_eigen.begin(), by_eigen.end(), [&](int a, int b) { return v(a) > v(b); });
 
     std::vector<int> best;

@@ -26,15 +26,18 @@ struct GroundMaskOptions {
 
 /// true for each superpoint on the ground: a horizontal surface within
 /// `band_m` of the ground level, the median height of all horizontal
-/// superpoints. Normals come from the dense cloud of `dense_tree`.
-inline std::vector<bool> ground_superpoints(const KdTree3f& dense_tree, const Points3f& superpoints,
-                                            const NormalOptions& normals, const GroundMaskOptions& options = {}) {
+/// superpoints. `n` holds their unit normals (3xN, column i for superpoint i).
+inline std::vector<bool> ground_superpoints(const Points3f& superpoints, const Points3f& n,
+                                            const GroundMaskOptions& options = {}) {
   if (!(options.band_m >= 0.0f) || !(options.min_normal_z >= 0.0f && options.min_normal_z <= 1.0f)) {
     throw invalid_argument("ground_superpoints: band_m must be >= 0 and min_normal_z in [0, 1]");
   }
+  if (n.cols() != superpoints.cols()) {
+    throw invalid_argument("ground_superpoints: " + std::to_string(n.cols()) + " normals for " +
+                           std::to_string(superpoints.cols()) + " superpoints");
+  }
   std::vector<bool> ground(static_cast<std::size_t>(superpoints.cols()), false);
   if (superpoints.cols() == 0) return ground;
-  const Points3f n = estimate_normals_at(dense_tree, superpoints, normals);
   std::vector<float> heights;
   for (Eigen::Index i = 0; i < superpoints.cols(); ++i) {
     if (std::abs(n(2, i)) >= options.min_normal_z) heights.push_back(superpoints(2, i));
@@ -48,6 +51,13 @@ inline std::vector<bool> ground_superpoints(const KdTree3f& dense_tree, const Po
         std::abs(n(2, i)) >= options.min_normal_z && std::abs(superpoints(2, i) - ground_level) <= options.band_m;
   }
   return ground;
+}
+
+/// The same with the normals estimated at the superpoints from the dense
+/// cloud of `dense_tree`.
+inline std::vector<bool> ground_superpoints(const KdTree3f& dense_tree, const Points3f& superpoints,
+                                            const NormalOptions& normals, const GroundMaskOptions& options = {}) {
+  return ground_superpoints(superpoints, estimate_normals_at(dense_tree, superpoints, normals), options);
 }
 
 }  // namespace eadreg

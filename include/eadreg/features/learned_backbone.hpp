@@ -44,10 +44,10 @@ inline BackboneGraph backbone_graph(const Points3f& dense, const KdTree3f& tree,
   g.candidates = weighted_farthest_point_sampling(dense, nullptr, candidates);
   g.candidate_points.resize(3, static_cast<Eigen::Index>(candidates));
   for (std::size_t i = 0; i < candidates; ++i) g.candidate_points.col(static_cast<Eigen::Index>(i)) = dense.col(g.candidates[i]);
-  Eigen::MatrixXf d2;
-  tree.knn_batch(g.candidate_points, local_k, g.local, d2);
+  tree.knn_batch(g.candidate_points, local_k, g.local, g.local_squared_distances);
   const KdTree3f candidate_tree(g.candidate_points);
-  candidate_tree.knn_batch(g.candidate_points, context_k, g.context, d2);
+  Eigen::MatrixXf context_d2;
+  candidate_tree.knn_batch(g.candidate_points, context_k, g.context, context_d2);
   return g;
 }
 
@@ -56,6 +56,11 @@ inline BackboneGraph backbone_graph(const Points3f& dense, const KdTree3f& tree,
 struct DetectedLevels {
   std::vector<SuperpointLevel> levels;  ///< indices into the dense cloud
   std::vector<DescriptorSet> sets;      ///< descriptors D x N and u = σ per level
+  /// The first level's superpoints' nearest dense points from the graph
+  /// (k_local x N, nearest first) and their squared distances: the ground
+  /// mask's normals need no search of their own (normals_from_knn).
+  NeighbourTable coarse_knn;
+  Eigen::MatrixXf coarse_knn_squared_distances;
   double detector_ms = 0, descriptor_ms = 0;
 };
 
@@ -84,6 +89,17 @@ struct LearnedDescriptor {
     detector.wfps.weights.sigma_per_point = out.sigma;
     std::vector<SuperpointLevel> picked = detector(graph.candidate_points);
     DetectedLevels d;
+    if (!picked.empty()) {
+      const std::vector<std::uint32_t>& coarse = picked.front().indices;  // into the candidates
+      const auto n = static_cast<Eigen::Index>(coarse.size());
+      d.coarse_knn.resize(graph.local.rows(), n);
+      d.coarse_knn_squared_distances.resize(graph.local.rows(), n);
+      for (Eigen::Index j = 0; j < n; ++j) {
+        d.coarse_knn.col(j) = graph.local.col(static_cast<Eigen::Index>(coarse[static_cast<std::size_t>(j)]));
+        d.coarse_knn_squared_distances.col(j) =
+            graph.local_squared_distances.col(static_cast<Eigen::Index>(coarse[static_cast<std::size_t>(j)]));
+      }
+    }
     for (SuperpointLevel& level : picked) {
       DescriptorSet set;
       set.descriptors.resize(out.descriptors.rows(), static_cast<Eigen::Index>(level.indices.size()));

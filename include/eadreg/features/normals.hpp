@@ -10,7 +10,6 @@
 // smallest covariance eigenvalue, flipped to face the viewpoint (the sensor,
 // at the origin of the scan frame by default). See docs/detector.md.
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -257,25 +256,6 @@ class SpatialHash {
   std::vector<float> xyz_;
 };
 
-// Column indices of `points` sorted by the cubic cell (edge `cell`) they lie
-// in, cells in lexicographic order; ties keep the column order.
-inline std::vector<Eigen::Index> spatial_order(const Points3f& points, float cell) {
-  const auto n = static_cast<std::size_t>(points.cols());
-  std::vector<std::array<std::int64_t, 3>> key(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    for (int a = 0; a < 3; ++a) {
-      const double c = std::floor(static_cast<double>(points(a, static_cast<Eigen::Index>(i))) / cell);
-      key[i][static_cast<std::size_t>(a)] = static_cast<std::int64_t>(std::clamp(c, -1e15, 1e15));
-    }
-  }
-  std::vector<Eigen::Index> order(n);
-  for (std::size_t i = 0; i < n; ++i) order[i] = static_cast<Eigen::Index>(i);
-  std::stable_sort(order.begin(), order.end(), [&key](Eigen::Index a, Eigen::Index b) {
-    return key[static_cast<std::size_t>(a)] < key[static_cast<std::size_t>(b)];
-  });
-  return order;
-}
-
 inline Eigen::Vector3f towards_viewpoint(const Eigen::Vector3f& at, const Eigen::Vector3f& viewpoint) {
   const Eigen::Vector3f v = viewpoint - at;
   const float n = v.norm();
@@ -400,6 +380,39 @@ inline Points3f estimate_normals_at(const KdTree3f& tree, const Points3f& querie
                                    : hash->gather(q, options.neighbourhood, idx, d2);
       normals.col(i) = local_shape(tree.points(), idx.data(), n, q, options.viewpoint).normal;
     }
+  }
+  return normals;
+}
+
+/// Normals at `queries` (3xM) from their k nearest points of `cloud`, given
+/// as k x M tables of indices and squared distances, nearest first (as
+/// KdTree3f::knn_batch gives them). The neighbourhood is the same as
+/// estimate_normals_at() finds: the first max_neighbours entries strictly
+/// within the radius, so the table must hold at least max_neighbours (> 0).
+inline Points3f normals_from_knn(const Points3f& cloud, const Points3f& queries,
+                                 const Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic>& knn,
+                                 const Eigen::MatrixXf& squared_distances, const NormalOptions& options = {}) {
+  require_valid_neighbourhood(options.neighbourhood, "normals_from_knn");
+  const std::size_t cap = options.neighbourhood.max_neighbours;
+  if (cap == 0 || cap > static_cast<std::size_t>(knn.rows())) {
+    throw invalid_argument("normals_from_knn: tables of " + std::to_string(knn.rows()) + " neighbours cannot give the " +
+                           (cap == 0 ? std::string("uncapped") : std::to_string(cap) + " nearest") + " neighbourhood");
+  }
+  if (knn.cols() != queries.cols() || squared_distances.rows() != knn.rows() || squared_distances.cols() != knn.cols()) {
+    throw invalid_argument("normals_from_knn: " + std::to_string(queries.cols()) + " queries, tables " +
+                           std::to_string(knn.rows()) + "x" + std::to_string(knn.cols()) + " and " +
+                           std::to_string(squared_distances.rows()) + "x" + std::to_string(squared_distances.cols()));
+  }
+  if (knn.size() > 0 && knn.maxCoeff() >= static_cast<std::uint32_t>(cloud.cols())) {
+    throw invalid_argument("normals_from_knn: a neighbour index is outside the cloud of " + std::to_string(cloud.cols()) + " points");
+  }
+  require_finite_cloud(queries, 0, "normals_from_knn (queries)");
+  const float r2 = options.neighbourhood.radius * options.neighbourhood.radius;
+  Points3f normals(3, queries.cols());
+  for (Eigen::Index j = 0; j < queries.cols(); ++j) {
+    std::size_t n = 0;
+    while (n < cap && squared_distances(static_cast<Eigen::Index>(n), j) < r2) ++n;
+    normals.col(j) = local_shape(cloud, knn.col(j).data(), n, queries.col(j), options.viewpoint).normal;
   }
   return normals;
 }

@@ -28,7 +28,8 @@ using NeighbourTable = Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynam
 struct BackboneGraph {
   std::vector<std::uint32_t> candidates;  ///< indices into the dense cloud
   Points3f candidate_points;              ///< dense.col(candidates[i])
-  NeighbourTable local;                   ///< k_local x M, indices into the dense cloud
+  NeighbourTable local;                   ///< k_local x M, indices into the dense cloud, nearest first
+  Eigen::MatrixXf local_squared_distances;  ///< k_local x M, of `local`
   NeighbourTable context;                 ///< k_context x M, indices into the candidates
 };
 

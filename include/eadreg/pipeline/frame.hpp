@@ -40,6 +40,9 @@ struct CloudFeatures {
   Points3f dense;                       ///< preprocessed cloud
   Eigen::Index voxels = 0;
   std::vector<LevelFeatures> levels;    ///< coarse first
+  /// Normals at levels.front()'s superpoints for the ground mask (the
+  /// descriptor policy's NormalOptions); empty when the mask is off.
+  Points3f coarse_normals;
   std::unique_ptr<KdTree3f> dense_tree;
   /// The target points of the dense refinement and its checks when they are
   /// a subset of `dense` (DenseStageOptions::max_target_points); null when

@@ -278,8 +278,21 @@ void describe_levels(CloudFeatures& f, const Detector& detector, const Descripto
     }
     f.detector_ms = d.detector_ms;
     f.descriptor_ms = d.descriptor_ms;
+    // The backbone's graph holds the superpoints' nearest points already.
+    const std::size_t cap = descriptor.normals.neighbourhood.max_neighbours;
+    if (options.gmm.mask_ground && !f.levels.empty() && cap > 0 && cap <= static_cast<std::size_t>(d.coarse_knn.rows())) {
+      const auto t = std::chrono::steady_clock::now();
+      f.coarse_normals = normals_from_knn(f.dense, f.levels.front().points, d.coarse_knn, d.coarse_knn_squared_distances,
+                                          descriptor.normals);
+      f.detector_ms += detail::elapsed_ms(t);
+    }
   } else {
     describe_levels_classical(f, detector, descriptor, options);
+  }
+  if (options.gmm.mask_ground && !f.levels.empty() && f.coarse_normals.cols() == 0) {
+    const auto t = std::chrono::steady_clock::now();
+    f.coarse_normals = estimate_normals_at(*f.dense_tree, f.levels.front().points, descriptor.normals);
+    f.detector_ms += detail::elapsed_ms(t);
   }
 }
 
@@ -638,8 +651,16 @@ class Pipeline {
       target_mask = std::move(kept.target_mask);
     }
     if (options.gmm.mask_ground) {
-      const std::vector<bool> source_ground = ground_superpoints(*src.dense_tree, sc.points, descriptor.normals, options.gmm.ground);
-      const std::vector<bool> target_ground = ground_superpoints(*tgt.dense_tree, tc.points, descriptor.normals, options.gmm.ground);
+      // From the normals described with the frame; estimated here for a frame
+      // described while the mask was off.
+      const auto ground = [&](const CloudFeatures& c) {
+        const Points3f& points = c.levels.front().points;
+        return c.coarse_normals.cols() == points.cols()
+                   ? ground_superpoints(points, c.coarse_normals, options.gmm.ground)
+                   : ground_superpoints(*c.dense_tree, points, descriptor.normals, options.gmm.ground);
+      };
+      const std::vector<bool> source_ground = ground(src);
+      const std::vector<bool> target_ground = ground(tgt);
       r.source_ground = count(source_ground);
       r.target_ground = count(target_ground);
       for (std::size_t i = 0; i < source_mask.size(); ++i) source_mask[i] = source_mask[i] && !source_ground[i];

@@ -10,11 +10,14 @@ namespace eadreg::presets {
 /// of coarse matching, a consistency gate before the coarse solver and
 /// point-to-plane refinement after the fine stage.
 /// Coarse matching runs on 1024 superpoints (256 leave too few true matches
-/// among FPFH candidates, docs/ablations.md), then one fine level of 1024.
+/// among FPFH candidates, docs/ablations.md), then one fine level of 1024
+/// with three DDIM steps: the refinement reaches the same accuracy from
+/// them as from the model's six (docs/pipeline.md), ~3 ms sooner.
 inline PipelineOptions kitti() {
   PipelineOptions o;
   o.levels = {1024, 1024};
   o.descriptor_radii = {2.0f};
+  o.fine.sampling_steps = 3;
   return o;
 }
 

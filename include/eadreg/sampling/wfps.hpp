@@ -145,26 +145,35 @@ inline std::int32_t update_block(float* __restrict d, const float* __restrict x,
   return best;
 }
 
-// Orders point indices so that every run of B consecutive entries is a
-// compact box: median splits along the longest axis, at multiples of B.
-inline void spatial_blocks(const Points3f& points, std::vector<std::uint32_t>& order, std::size_t lo, std::size_t hi,
-                           std::size_t B) {
+// A point with its index, for ordering by copies instead of through indices.
+struct BlockPoint {
+  float xyz[3];
+  std::uint32_t id;
+};
+
+// Orders points so that every run of B consecutive entries is a compact
+// box: median splits along the longest axis, at multiples of B. Ties by
+// index, so each block's set of points is fully determined.
+inline void spatial_blocks(std::vector<BlockPoint>& p, std::size_t lo, std::size_t hi, std::size_t B) {
   if (hi - lo <= B) return;
-  Eigen::Vector3f mn = points.col(order[lo]), mx = mn;
+  float mn[3] = {p[lo].xyz[0], p[lo].xyz[1], p[lo].xyz[2]}, mx[3] = {mn[0], mn[1], mn[2]};
   for (std::size_t i = lo + 1; i < hi; ++i) {
-    mn = mn.cwiseMin(points.col(order[i]));
-    mx = mx.cwiseMax(points.col(order[i]));
+    for (int a = 0; a < 3; ++a) {
+      mn[a] = std::min(mn[a], p[i].xyz[a]);
+      mx[a] = std::max(mx[a], p[i].xyz[a]);
+    }
   }
-  Eigen::Index axis = 0;
-  (mx - mn).maxCoeff(&axis);
+  int axis = 0;
+  for (int a = 1; a < 3; ++a) {
+    if (mx[a] - mn[a] > mx[axis] - mn[axis]) axis = a;
+  }
   const std::size_t mid = lo + ((hi - lo + B - 1) / B / 2) * B;
-  std::nth_element(order.begin() + static_cast<std::ptrdiff_t>(lo), order.begin() + static_cast<std::ptrdiff_t>(mid),
-                   order.begin() + static_cast<std::ptrdiff_t>(hi), [&](std::uint32_t a, std::uint32_t b) {
-                     const float pa = points(axis, a), pb = points(axis, b);
-                     return pa < pb || (pa == pb && a < b);
+  std::nth_element(p.begin() + static_cast<std::ptrdiff_t>(lo), p.begin() + static_cast<std::ptrdiff_t>(mid),
+                   p.begin() + static_cast<std::ptrdiff_t>(hi), [axis](const BlockPoint& a, const BlockPoint& b) {
+                     return a.xyz[axis] < b.xyz[axis] || (a.xyz[axis] == b.xyz[axis] && a.id < b.id);
                    });
-  spatial_blocks(points, order, lo, mid, B);
-  spatial_blocks(points, order, mid, hi, B);
+  spatial_blocks(p, lo, mid, B);
+  spatial_blocks(p, mid, hi, B);
 }
 
 // The O(N·M) core on SoA arrays padded to whole blocks of B points that are
@@ -182,9 +191,12 @@ inline std::vector<std::uint32_t> farthest_point_core(const Points3f& points, co
   const std::size_t n = static_cast<std::size_t>(points.cols());
   const std::size_t blocks = (n + B - 1) / B;
   const std::size_t padded = blocks * B;
-  std::vector<std::uint32_t> order(n);
-  for (std::size_t i = 0; i < n; ++i) order[i] = static_cast<std::uint32_t>(i);
-  spatial_blocks(points, order, 0, n, B);
+  std::vector<BlockPoint> ordered(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto c = static_cast<Eigen::Index>(i);
+    ordered[i] = {{points(0, c), points(1, c), points(2, c)}, static_cast<std::uint32_t>(i)};
+  }
+  spatial_blocks(ordered, 0, n, B);
 
   // Padding entries look like already picked points (d = -1): never chosen.
   std::vector<float> x(padded, 0.0f), y(padded, 0.0f), z(padded, 0.0f), w(Weighted ? padded : 0, 0.0f);
@@ -192,14 +204,13 @@ inline std::vector<std::uint32_t> farthest_point_core(const Points3f& points, co
   std::vector<std::uint32_t> id(padded, std::numeric_limits<std::uint32_t>::max());
   std::size_t last = 0;  // HRegNet: the first pick is point 0 (its position in `order`)
   for (std::size_t j = 0; j < n; ++j) {
-    const auto i = static_cast<Eigen::Index>(order[j]);
-    x[j] = points(0, i);
-    y[j] = points(1, i);
-    z[j] = points(2, i);
-    if constexpr (Weighted) w[j] = weights[i];
+    x[j] = ordered[j].xyz[0];
+    y[j] = ordered[j].xyz[1];
+    z[j] = ordered[j].xyz[2];
+    if constexpr (Weighted) w[j] = weights[ordered[j].id];
     dist[j] = std::numeric_limits<float>::max();
-    id[j] = order[j];
-    if (order[j] == 0) last = j;
+    id[j] = ordered[j].id;
+    if (ordered[j].id == 0) last = j;
   }
   std::vector<float> box(6 * blocks), min_weight(blocks, 1.0f);
   std::vector<std::int32_t> block_max(blocks);

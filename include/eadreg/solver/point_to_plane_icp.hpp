@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -107,6 +108,11 @@ class PointToPlaneIcp {
     const Eigen::Index n_source = source_d.cols();
     const Eigen::Index subset_stride =
         options.max_source_points > 0 ? std::max<Eigen::Index>(1, n_source / options.max_source_points) : 1;
+    // Each point's match of the previous iteration: its distance bounds the
+    // next search from the start, which finds the same nearest point with
+    // fewer subtrees visited.
+    constexpr std::uint32_t kNoMatch = std::numeric_limits<std::uint32_t>::max();
+    std::vector<std::uint32_t> previous_match(static_cast<std::size_t>(n_source), kNoMatch);
     bool last = false;
     for (int it = 0; it < iterations; ++it) {
       last = last || it == iterations - 1 || subset_stride == 1;
@@ -122,9 +128,22 @@ class PointToPlaneIcp {
       for (Eigen::Index i = 0; i < n_source; i += stride) {
         ++visited;
         const Eigen::Vector3d p = R * source_d.col(i) + t;
-        const auto found = target_tree.nearest_within(p.cast<float>(), gate2);
-        if (!found) continue;
+        const Eigen::Vector3f p_f = p.cast<float>();
+        std::uint32_t& match = previous_match[static_cast<std::size_t>(i)];
+        float bound2 = gate2;
+        if (match != kNoMatch) {
+          // The margin keeps the previous match inside the bound whatever the
+          // rounding of the tree's own distance.
+          const float d2 = (target.col(match) - p_f).squaredNorm() * (1.0f + 1e-5f) + 1e-12f;
+          bound2 = std::min(bound2, d2);
+        }
+        const auto found = target_tree.nearest_within(p_f, bound2);
+        if (!found) {
+          match = kNoMatch;
+          continue;
+        }
         const std::uint32_t j = found->first;
+        match = j;
         const Eigen::Vector3d q = target.col(j).cast<double>();
         ++inliers;
         if (!has_plane(target_normals.col(j))) continue;
