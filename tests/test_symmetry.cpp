@@ -2,6 +2,7 @@
 // on synthetic rooms built here, and on a simulated outdoor pair.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <string>
@@ -220,6 +221,20 @@ TEST_CASE("symmetry: a non-symmetric room and a simulated street keep the right 
   const eadreg::SymmetryCheckResult r = check.check(source, pair.T_target_source, tree, normals);
   CAPTURE(r.answer_support, r.best_alternative_support, r.message);
   CHECK(r.ok);
+  // The street shifts ran; the answer 2 m along the street is beaten by its shift back.
+  const auto shifted = std::find_if(r.alternatives.begin(), r.alternatives.end(), [](const eadreg::SymmetryAlternative& a) {
+    return a.name.find("+2.0") == 0;
+  });
+  REQUIRE(shifted != r.alternatives.end());
+  REQUIRE_FALSE(shifted->same_as_answer);
+  const eadreg::SymmetryCheckResult off = check.check(source, shifted->T_target_source, tree, normals);
+  CAPTURE(off.answer_support, off.best_alternative_support, off.message);
+  CHECK_FALSE(off.ok);
+  CHECK(off.message.find("along the less constrained wall axis") != std::string::npos);
+  // Without the street shifts the turns alone let it pass.
+  eadreg::SymmetryCheckOptions turns_only;
+  turns_only.street_shifts_m.clear();
+  CHECK(eadreg::SymmetryCheck(turns_only).check(source, shifted->T_target_source, tree, normals).ok);
 }
 
 TEST_CASE("symmetry: bad input throws eadreg::invalid_argument", "[symmetry]") {
@@ -233,6 +248,12 @@ TEST_CASE("symmetry: bad input throws eadreg::invalid_argument", "[symmetry]") {
   CHECK_THROWS_AS(check.check(c.source, bad, tree, c.target_normals), eadreg::invalid_argument);
   eadreg::SymmetryCheckOptions o;
   o.min_support_margin = -0.1;
+  CHECK_THROWS_AS(eadreg::SymmetryCheck(o).check(c.source, c.T_target_source, tree, c.target_normals), eadreg::invalid_argument);
+  o = {};
+  o.street_shifts_m = {-1.0};
+  CHECK_THROWS_AS(eadreg::SymmetryCheck(o).check(c.source, c.T_target_source, tree, c.target_normals), eadreg::invalid_argument);
+  o = {};
+  o.street_shift_margin = std::nan("");
   CHECK_THROWS_AS(eadreg::SymmetryCheck(o).check(c.source, c.T_target_source, tree, c.target_normals), eadreg::invalid_argument);
   o = {};
   o.refine_final_gate_m = 3.0;

@@ -14,7 +14,11 @@
 // (a fraction of the points; docs/result.md gives the measured margin). An
 // absolute margin, not a ratio: in a room the symmetric shell supports any
 // symmetric answer alike, and only the few points that break the symmetry
-// (furniture, doors, stairs) tell the answers apart.
+// (furniture, doors, stairs) tell the answers apart. In larger scenes
+// (streets) the answer is also shifted along the less constrained axis, and
+// there it must only not be beaten (`street_shift_margin`): a right answer
+// shifted along a street keeps nearly all its support, while a wrong one
+// shifted back onto the truth gains the poles, car ends and cross streets.
 #include <algorithm>
 #include <cmath>
 #include <string>
@@ -64,10 +68,14 @@ struct SymmetryCheckOptions {
   /// target's normals constrain less (the corridor's axis), in scenes whose
   /// largest horizontal principal standard deviation is below
   /// shifts_below_std_m (rooms and corridors, 4-8.6 m simulated; outdoor
-  /// scans >= 11.6 m, where the weak-direction support covers shifts along
-  /// a street). Empty: none.
+  /// scans >= 11.6 m get street_shifts_m instead). Empty: none.
   std::vector<double> shifts_m = {1.0, 2.0};
   double shifts_below_std_m = 10.0;
+  /// In larger scenes (streets), shifts by +-these (m) along the less
+  /// constrained wall axis, which the answer must beat by street_shift_margin
+  /// only (docs/result.md). Empty: none.
+  std::vector<double> street_shifts_m = {2.0};
+  double street_shift_margin = 0.0;
 };
 
 /// One symmetric alternative and its support after the brief refinement.
@@ -76,6 +84,7 @@ struct SymmetryAlternative {
   Transform T_target_source = Transform::Identity();
   double support = 0.0;
   bool same_as_answer = false;  ///< refined back onto the answer: not counted
+  double required_margin = 0.0;  ///< the answer's support must exceed this one's by this much
 };
 
 struct SymmetryCheckResult {
@@ -159,7 +168,9 @@ class SymmetryCheck {
       Eigen::Vector3d offset;
     };
     std::vector<Shift> shifts;
-    if (!options.shifts_m.empty() && horizontal_std(target_tree.points(), up) < options.shifts_below_std_m) {
+    const bool room = horizontal_std(target_tree.points(), up) < options.shifts_below_std_m;
+    const std::vector<double>& shift_lengths = room ? options.shifts_m : options.street_shifts_m;
+    if (!shift_lengths.empty()) {
       double weight_a = 0.0, weight_b = 0.0;  // how much the normals constrain each wall axis
       for (Eigen::Index j = 0; j < target_normals.cols(); ++j) {
         const Eigen::Vector3d n = target_normals.col(j).cast<double>();
@@ -167,7 +178,7 @@ class SymmetryCheck {
         weight_b += n.dot(wall_b) * n.dot(wall_b);
       }
       const Eigen::Vector3d axis = weight_a < weight_b ? wall_a : wall_b;
-      for (double d : options.shifts_m) {
+      for (double d : shift_lengths) {
         for (double sign : {1.0, -1.0}) {
           shifts.push_back({(sign > 0 ? "+" : "-") + std::to_string(d).substr(0, 4) + " m along the less constrained wall axis",
                             sign * d * axis});
@@ -195,14 +206,17 @@ class SymmetryCheck {
       turned.topRightCorner<3, 1>() = centre - R * centre;  // about the axis through the centre
       moves.emplace_back(turn.name, turned);
     }
+    const std::size_t turn_count = moves.size();
     for (const Shift& shift : shifts) {
       Transform shifted = Transform::Identity();
       shifted.topRightCorner<3, 1>() = shift.offset;
       moves.emplace_back(shift.name, shifted);
     }
-    for (const auto& move : moves) {
+    for (std::size_t m = 0; m < moves.size(); ++m) {
+      const auto& move = moves[m];
       SymmetryAlternative alt;
       alt.name = move.first;
+      alt.required_margin = m >= turn_count && !room ? options.street_shift_margin : options.min_support_margin;
       alt.T_target_source = move.second * T_target_source;
       if (options.refine_iterations > 0) {
         alt.T_target_source = icp.refine(refine_sample, target_tree, target_normals, alt.T_target_source).T_target_source;
@@ -220,14 +234,20 @@ class SymmetryCheck {
       }
     }
     result.margin = result.best_alternative >= 0 ? result.answer_support - result.best_alternative_support : 1.0;
-    if (result.margin < options.min_support_margin) {
+    int failed = -1;  // the best supported alternative within its margin
+    for (std::size_t a = 0; a < result.alternatives.size(); ++a) {
+      const SymmetryAlternative& alt = result.alternatives[a];
+      if (alt.same_as_answer || result.answer_support - alt.support >= alt.required_margin) continue;
+      if (failed < 0 || alt.support > result.alternatives[static_cast<std::size_t>(failed)].support) failed = static_cast<int>(a);
+    }
+    if (failed >= 0) {
       result.ok = false;
-      const SymmetryAlternative& best = result.alternatives[static_cast<std::size_t>(result.best_alternative)];
+      const SymmetryAlternative& best = result.alternatives[static_cast<std::size_t>(failed)];
       result.message = std::string("ambiguous: the answer turned ") + best.name + " is " +
                        (result.margin < 0.0 ? "better" : "about as well") + " supported (" +
                        std::to_string(best.support * 100.0) + "% of the points on a target surface against " +
                        std::to_string(result.answer_support * 100.0) + "%, margin below " +
-                       std::to_string(options.min_support_margin * 100.0) + " points): a symmetric scene?";
+                       std::to_string(best.required_margin * 100.0) + " points): a symmetric scene?";
     }
     return result;
   }
@@ -243,6 +263,12 @@ class SymmetryCheck {
     }
     for (double d : o.shifts_m) {
       if (!(d > 0.0 && std::isfinite(d))) throw invalid_argument("SymmetryCheckOptions: shifts_m must be finite and > 0");
+    }
+    for (double d : o.street_shifts_m) {
+      if (!(d > 0.0 && std::isfinite(d))) throw invalid_argument("SymmetryCheckOptions: street_shifts_m must be finite and > 0");
+    }
+    if (!(o.street_shift_margin >= -1.0 && o.street_shift_margin <= 1.0)) {
+      throw invalid_argument("SymmetryCheckOptions: street_shift_margin must be in [-1, 1]");
     }
     if (!(o.nn_gate_m > 0.0) || !(o.plane_gate_m > 0.0)) throw invalid_argument("SymmetryCheckOptions: gates must be > 0");
     if (!(o.max_normal_vertical > 0.0 && o.max_normal_vertical <= 1.0)) {
