@@ -184,8 +184,7 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
                                                : filter.filter(s.levels[0].points, t.levels[0].points);
       if (options.gmm.mask_ground) {
         const auto drop_ground = [&](const CloudFeatures& cloud, std::vector<bool>& mask) {
-          const std::vector<bool> ground =
-              ground_superpoints(*cloud.dense_tree, cloud.levels[0].points, fpfh.normals, options.gmm.ground);
+          const std::vector<bool> ground = coarse_ground(cloud, fpfh.normals, options.gmm.ground);
           for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = mask[i] && !ground[i];
         };
         drop_ground(s, kept.source_mask);

@@ -267,6 +267,8 @@ template <class Detector, class Descriptor>
 void describe_levels(CloudFeatures& f, const Detector& detector, const Descriptor& descriptor,
                      const PipelineOptions& options) {
   if (f.voxels < static_cast<Eigen::Index>(options.input.min_points) || f.degeneracy.degenerate) return;
+  NeighbourTable coarse_knn;  // the coarse superpoints' nearest dense points, when the descriptor found them
+  Eigen::MatrixXf coarse_knn_squared_distances;
   if constexpr (detail::has_detect_and_describe<Descriptor>::value) {
     // A learned backbone detects its superpoints from its own σ (features/learned_backbone.hpp).
     DetectedLevels d = descriptor.detect_and_describe(f.dense, *f.dense_tree, detector.sizes);
@@ -278,22 +280,31 @@ void describe_levels(CloudFeatures& f, const Detector& detector, const Descripto
     }
     f.detector_ms = d.detector_ms;
     f.descriptor_ms = d.descriptor_ms;
-    // The backbone's graph holds the superpoints' nearest points already.
-    const std::size_t cap = descriptor.normals.neighbourhood.max_neighbours;
-    if (options.gmm.mask_ground && !f.levels.empty() && cap > 0 && cap <= static_cast<std::size_t>(d.coarse_knn.rows())) {
-      const auto t = std::chrono::steady_clock::now();
-      f.coarse_normals = normals_from_knn(f.dense, f.levels.front().points, d.coarse_knn, d.coarse_knn_squared_distances,
-                                          descriptor.normals);
-      f.detector_ms += detail::elapsed_ms(t);
-    }
+    coarse_knn = std::move(d.coarse_knn);
+    coarse_knn_squared_distances = std::move(d.coarse_knn_squared_distances);
   } else {
     describe_levels_classical(f, detector, descriptor, options);
   }
-  if (options.gmm.mask_ground && !f.levels.empty() && f.coarse_normals.cols() == 0) {
+  if (options.gmm.mask_ground && !f.levels.empty()) {
+    // The ground mask's normals, once per frame; no search of their own when
+    // the tables hold at least the normals' cap.
     const auto t = std::chrono::steady_clock::now();
-    f.coarse_normals = estimate_normals_at(*f.dense_tree, f.levels.front().points, descriptor.normals);
+    const std::size_t cap = descriptor.normals.neighbourhood.max_neighbours;
+    f.coarse_normals = cap > 0 && cap <= static_cast<std::size_t>(coarse_knn.rows())
+                           ? normals_from_knn(f.dense, f.levels.front().points, coarse_knn, coarse_knn_squared_distances,
+                                              descriptor.normals)
+                           : estimate_normals_at(*f.dense_tree, f.levels.front().points, descriptor.normals);
     f.detector_ms += detail::elapsed_ms(t);
   }
+}
+
+/// The ground mask of a described cloud's coarse superpoints
+/// (features/ground.hpp): from the normals described with it, or, for a cloud
+/// described while the mask was off, from normals estimated here.
+inline std::vector<bool> coarse_ground(const CloudFeatures& f, const NormalOptions& normals, const GroundMaskOptions& options) {
+  const Points3f& points = f.levels.front().points;
+  return f.coarse_normals.cols() == points.cols() ? ground_superpoints(points, f.coarse_normals, options)
+                                                  : ground_superpoints(*f.dense_tree, points, normals, options);
 }
 
 /// Preprocessing, superpoints and descriptors of one cloud: the part of the
@@ -651,16 +662,8 @@ class Pipeline {
       target_mask = std::move(kept.target_mask);
     }
     if (options.gmm.mask_ground) {
-      // From the normals described with the frame; estimated here for a frame
-      // described while the mask was off.
-      const auto ground = [&](const CloudFeatures& c) {
-        const Points3f& points = c.levels.front().points;
-        return c.coarse_normals.cols() == points.cols()
-                   ? ground_superpoints(points, c.coarse_normals, options.gmm.ground)
-                   : ground_superpoints(*c.dense_tree, points, descriptor.normals, options.gmm.ground);
-      };
-      const std::vector<bool> source_ground = ground(src);
-      const std::vector<bool> target_ground = ground(tgt);
+      const std::vector<bool> source_ground = coarse_ground(src, descriptor.normals, options.gmm.ground);
+      const std::vector<bool> target_ground = coarse_ground(tgt, descriptor.normals, options.gmm.ground);
       r.source_ground = count(source_ground);
       r.target_ground = count(target_ground);
       for (std::size_t i = 0; i < source_mask.size(); ++i) source_mask[i] = source_mask[i] && !source_ground[i];

@@ -225,6 +225,8 @@ class SymmetryCheck {
       alt.same_as_answer = same_pose(alt.T_target_source, T_target_source);
       result.alternatives.push_back(alt);
     }
+    int failed = -1;  // the best supported alternative within its margin
+    double failed_support = 0.0;
     for (std::size_t a = 0; a < result.alternatives.size(); ++a) {
       const SymmetryAlternative& alt = result.alternatives[a];
       if (alt.same_as_answer) continue;
@@ -232,14 +234,12 @@ class SymmetryCheck {
         result.best_alternative = static_cast<int>(a);
         result.best_alternative_support = alt.support;
       }
+      if (result.answer_support - alt.support < alt.required_margin && (failed < 0 || alt.support > failed_support)) {
+        failed = static_cast<int>(a);
+        failed_support = alt.support;
+      }
     }
     result.margin = result.best_alternative >= 0 ? result.answer_support - result.best_alternative_support : 1.0;
-    int failed = -1;  // the best supported alternative within its margin
-    for (std::size_t a = 0; a < result.alternatives.size(); ++a) {
-      const SymmetryAlternative& alt = result.alternatives[a];
-      if (alt.same_as_answer || result.answer_support - alt.support >= alt.required_margin) continue;
-      if (failed < 0 || alt.support > result.alternatives[static_cast<std::size_t>(failed)].support) failed = static_cast<int>(a);
-    }
     if (failed >= 0) {
       result.ok = false;
       const SymmetryAlternative& best = result.alternatives[static_cast<std::size_t>(failed)];
