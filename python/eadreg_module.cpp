@@ -290,6 +290,20 @@ const std::vector<OptionSetter>& option_setters() {
          o.dense.voxel_normals.min_spread_ratio = static_cast<float>(real_option("icp_normal_min_spread", v, 0.0, 1.0));
        },
        [](const O& o) { return py::cast(o.dense.voxel_normals.min_spread_ratio); }},
+      {"scale",  // "auto" or a fixed scene scale (PipelineOptions::input.scale)
+       [](O& o, py::handle v) {
+         if (py::isinstance<py::str>(v)) {
+           if (py::cast<std::string>(v) != "auto") value_error("scale: expected 'auto' or a number, found '" + py::cast<std::string>(v) + "'");
+           o.input.scale.automatic = true;
+         } else {
+           o.input.scale.automatic = false;
+           o.input.scale.fixed = real_option("scale", v, 1e-3, 1e3);
+         }
+       },
+       [](const O& o) { return o.input.scale.automatic ? py::cast("auto") : py::cast(o.input.scale.fixed); }},
+      {"min_scene_std_m",
+       [](O& o, py::handle v) { o.input.min_scene_std_m = real_option("min_scene_std_m", v, 0.0, 1000.0); },
+       [](const O& o) { return py::cast(o.input.min_scene_std_m); }},
       {"icp_target_points",
        [](O& o, py::handle v) {
          o.dense.max_target_points = static_cast<std::size_t>(integer_option("icp_target_points", v, 0, 1LL << 30));

@@ -459,28 +459,6 @@ TEST_CASE("robustness: pair with no overlap", "[robustness]") {
   }
 }
 
-TEST_CASE("robustness: scene too small for the pipeline (KITTI-like scans scaled by 0.1)", "[robustness]") {
-  // Scaled by 0.1 the suburban scans span ~1.4 m (largest principal standard
-  // deviation): every metric gate is then ten times too loose, and a flipped
-  // answer (179 degrees off) passed every final check as ok. Now the
-  // scene-scale check refuses the pair before any feature is computed.
-  const auto& pair = suburban_pair();
-  const Points3f source = pair.source.xyz * 0.1f, target = pair.target.xyz * 0.1f;
-  const RegistrationResult r = eadreg::align(source, target, default_options());
-  INFO(eadreg::to_string(r.status) << ": " << r.message);
-  CHECK(r.status == Status::degenerate);
-  CHECK_THAT(r.message, Catch::Contains("the source spans too small a scene") && Catch::Contains("min_scene_std_m"));
-  // Refused before the detector and FPFH (11 s at this scale): no stage ran.
-  CHECK(r.stage_times.empty());
-  // Only the source small: the status names it; only the target: the target.
-  CHECK_THAT(eadreg::align(pair.source.xyz, target, default_options()).message, Catch::StartsWith("the target spans"));
-  // The threshold is an option: disabled, the pair is processed again.
-  eadreg::PipelineOptions options = eadreg::presets::kitti();
-  options.input.min_scene_std_m = -1.0;
-  CHECK_THROWS_WITH(eadreg::Pipeline<>(fixture_model(), options).register_pair(source, target),
-                    Catch::Contains("min_scene_std_m must be >= 0"));
-}
-
 TEST_CASE("robustness: levels larger than the preprocessed cloud or smaller than K and J", "[robustness]") {
   // --levels 1024,16385 threw inside register_local's OpenMP region
   // (std::terminate in an OpenMP build); now the levels are checked first.

@@ -54,6 +54,10 @@ class ModelPipeline {
   Frame describe_frame(const Cloud& cloud) const {
     return std::visit([&](const auto& p) { return p.describe_frame(cloud); }, pipeline_);
   }
+  template <class Cloud>
+  Frame describe_frame(const Cloud& cloud, double scale) const {
+    return std::visit([&](const auto& p) { return p.describe_frame(cloud, scale); }, pipeline_);
+  }
   void complete_frame(Frame& frame) const {
     std::visit([&](const auto& p) { p.complete_frame(frame); }, pipeline_);
   }

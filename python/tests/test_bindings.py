@@ -248,6 +248,14 @@ def test_api(args):
     assert kitti["dense_refinement"] and not paper["dense_refinement"] and kitti["threads"] == 1
     assert kitti["icp_target_points"] == 8192, kitti["icp_target_points"]
     assert kitti["icp_normals"] == "voxels" and kitti["icp_normal_voxels"] == 8, (kitti["icp_normals"], kitti["icp_normal_voxels"])
+    assert kitti["scale"] == "auto" and kitti["min_scene_std_m"] == 6.0, (kitti["scale"], kitti["min_scene_std_m"])
+    for bad in ("half", 0.0, float("nan")):
+        try:
+            eadreg.align(tiny, tiny, model=model, scale=bad)
+        except (ValueError, TypeError) as e:
+            assert "scale" in str(e), e
+        else:
+            raise AssertionError("scale=%r was accepted" % (bad,))
     for bad in ("planes", 3):
         try:
             eadreg.align(tiny, tiny, model=model, icp_normals=bad)

@@ -27,7 +27,7 @@ constexpr io::NonFinite kScanPolicy = io::NonFinite::drop_where_allowed;
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "icp-normals", "icp-normal-voxel", "icp-normal-voxels", "icp-normal-min-spread", "icp-target-points", "min-consistent", "retry-K", "fine-state", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction"};
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "icp-normals", "icp-normal-voxel", "icp-normal-voxels", "icp-normal-min-spread", "icp-target-points", "min-consistent", "retry-K", "fine-state", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction", "min-scene-std", "scale"};
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
@@ -168,6 +168,12 @@ inline PipelineOptions pipeline_options(const Args& args, const std::string& def
   if (args.has("verify-inliers")) v.min_inlier_ratio = args.real("verify-inliers", v.min_inlier_ratio, 0.0, 1.0);
   if (args.has("verify-structure")) v.min_structure_ratio = args.real("verify-structure", v.min_structure_ratio, 0.0, 1.0);
   if (args.has("verify-weak")) v.min_weak_direction = args.real("verify-weak", v.min_weak_direction, 0.0, 1.0);
+  if (args.has("scale")) {
+    const std::string scale = args.get("scale", "auto");
+    o.input.scale.automatic = scale == "auto";
+    if (!o.input.scale.automatic) o.input.scale.fixed = args.real("scale", 1.0, 1e-3, 1e3);
+  }
+  if (args.has("min-scene-std")) o.input.min_scene_std_m = args.real("min-scene-std", o.input.min_scene_std_m, 0.0, 1000.0);
   if (args.has("min-consistent")) o.coarse.min_consistent = static_cast<int>(args.integer("min-consistent", 4, 1, 10000));
   if (args.has("icp-normal-radius")) {
     o.dense.normals.neighbourhood.radius = static_cast<float>(args.real("icp-normal-radius", 3.0, 0.05, 100.0));

@@ -36,6 +36,7 @@ const char* kRegisterUsage =
 const char* kEvalUsage =
     "  eadreg eval (--kitti ROOT --seq SS [--interval 10] | --pairs FILE --scans DIR)\n"
     "              [--weights F] [--threads N] [--limit N (0: all pairs)] [--json OUT] [pipeline options]\n"
+    "              [--success-rte M (2)] [--success-rre DEG (5): a pair succeeds below both]\n"
     "              (a pair whose scans cannot be read is reported and skipped; exit 1 at the end if any was)\n";
 const char* kDumpUsage =
     "  eadreg dump (--kitti ROOT --seq SS [--interval 10] | --pairs FILE --scans DIR) --out DIR\n"
@@ -58,6 +59,8 @@ const char* kPipelineUsage =
     "                  --icp-normal-voxel M pooling the --icp-normal-voxels N nearest, or per point;\n"
     "                  --icp-normal-min-spread R: no normal where a voxel's neighbourhood is a line)\n"
     "                  --min-consistent N --retry-K n (0: no retry) --seed S\n"
+    "                  --scale auto|S (scene scale: clouds divided by S; auto follows the smaller scene, 1 outdoors)\n"
+    "                  --min-scene-std M (refuse scenes narrower than M times the scale; 0: never)\n"
     "                  --fine-state real|zero|noise (what F_f sees as C_t; zero/noise are ablations)\n"
     "                  --verify-confidence C --verify-inliers R --verify-structure R --verify-weak R\n"
     "                  (the final check without dense refinement, paper preset: docs/result.md)\n"
@@ -177,11 +180,14 @@ struct EvalOutcome {
 };
 
 int cmd_eval(const std::vector<std::string>& argv) {
-  const Args args(argv, with(eadreg::cli::pipeline_valued_options(), {"kitti", "seq", "interval", "pairs", "scans", "json", "limit"}),
+  const Args args(argv, with(eadreg::cli::pipeline_valued_options(), {"kitti", "seq", "interval", "pairs", "scans", "json", "limit", "success-rte", "success-rre"}),
                   eadreg::cli::pipeline_flags());
   if (!args.positional().empty()) throw usage_error("eval takes no positional argument, found '" + args.positional()[0] + "'");
   // Options first, then the output, then the model and the pair list.
   const auto limit = static_cast<std::size_t>(args.integer("limit", 0, 0, 1 << 30));
+  eadreg::SuccessThresholds success;
+  success.max_rte_m = args.real("success-rte", success.max_rte_m, 1e-6, 1e6);
+  success.max_rre_deg = args.real("success-rre", success.max_rre_deg, 1e-6, 180.0);
   const eadreg::PipelineOptions options = eadreg::cli::pipeline_options(args);
   std::unique_ptr<eadreg::cli::OutputFile> json_out;
   if (args.has("json")) json_out = std::make_unique<eadreg::cli::OutputFile>(args.get("json", ""));
@@ -203,7 +209,7 @@ int cmd_eval(const std::vector<std::string>& argv) {
       const auto target = eadreg::cli::read_scan(job.target_path, args);
       o.dropped_non_finite = source.dropped_non_finite + target.dropped_non_finite;
       o.result = pipeline.register_pair(source.xyz, target.xyz);
-      o.metrics = eadreg::evaluate_pair(o.result.T_target_source, job.T_target_source);
+      o.metrics = eadreg::evaluate_pair(o.result.T_target_source, job.T_target_source, std::numeric_limits<double>::quiet_NaN(), success);
       o.metrics.time_ms = o.result.total_ms;
       for (const auto& st : o.result.stage_times) stage_ms[st.stage].push_back(st.ms);
       metrics.push_back(o.metrics);

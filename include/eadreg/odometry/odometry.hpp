@@ -89,7 +89,9 @@ class Odometry {
     // Deskewing needs a motion, so the scans before the first registration are taken as they are.
     step_.deskewed = options_.deskew.enabled && motion_per_revolution_.has_value();
     if (step_.deskewed) deskew_scan(cloud, *motion_per_revolution_, options_.deskew, deskewed_);
-    Frame frame = step_.deskewed ? pipeline_.describe_frame(deskewed_) : pipeline_.describe_frame(cloud);
+    // The first scan fixes the scale (PipelineOptions::input.scale) for the run: frames registered together need one.
+    Frame frame = step_.deskewed ? describe(deskewed_) : describe(cloud);
+    scale_ = frame.scale();
     if (!reference_) {
       start_segment(std::move(frame), start);
       return step_;
@@ -145,8 +147,14 @@ class Odometry {
     step_.ms = detail::elapsed_ms(start);
   }
 
+  template <class Cloud>
+  Frame describe(const Cloud& cloud) const {
+    return scale_ ? pipeline_.describe_frame(cloud, *scale_) : pipeline_.describe_frame(cloud);
+  }
+
   const PipelineType& pipeline_;
   OdometryOptions options_;
+  std::optional<double> scale_;
   std::optional<Frame> reference_;
   std::size_t reference_id_ = 0, reference_id_before_ = 0;
   Transform T_world_reference_ = Transform::Identity();

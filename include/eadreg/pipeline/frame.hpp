@@ -37,7 +37,8 @@ struct LevelFeatures {
 
 /// Everything computed from one cloud alone.
 struct CloudFeatures {
-  Points3f dense;                       ///< preprocessed cloud
+  Points3f dense;                       ///< preprocessed cloud, in the input's units divided by `scale`
+  double scale = 1.0;                   ///< the scale s it was described at (PipelineOptions::input.scale)
   Eigen::Index voxels = 0;
   std::vector<LevelFeatures> levels;    ///< coarse first
   /// Normals at levels.front()'s superpoints for the ground mask (the
@@ -66,6 +67,7 @@ struct Frame {
   /// when it is farther than PipelineOptions::input.recentre_beyond_m from the
   /// origin (UTM coordinates), else zero (sensor-frame scans are not shifted).
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+
   bool levels_ready = false;   ///< superpoints and descriptors computed (or not needed: too few points, degenerate, scene too small)
   bool normals_ready = false;  ///< refinement_normals and weak_direction computed
   /// What it was described with; register_frames rejects a frame described
@@ -76,6 +78,8 @@ struct Frame {
   double describe_ms = 0.0, lazy_ms = 0.0;
 
   bool empty() const { return !features.dense_tree; }
+  /// The scale s it was described at (CloudFeatures::scale).
+  double scale() const { return features.scale; }
   /// Distinct points after the voxel grid.
   Eigen::Index points() const { return features.voxels; }
 };

@@ -46,6 +46,22 @@
 
 namespace eadreg {
 
+/// How the metric settings follow the scene's size (docs/indoor.md). The
+/// clouds are divided by a scale s before any stage and the answer's
+/// translation is multiplied by it, so every voxel, radius and gate, and the
+/// model's geometry, act at s times their metres.
+struct SceneScaleOptions {
+  /// true: s = clamp(sigma / reference_std_m, min_scale, 1), sigma the smaller
+  /// of the two clouds' largest principal standard deviation (one cloud's for
+  /// describe_frame); false: s = `fixed`.
+  bool automatic = true;
+  double fixed = 1.0;
+  /// Below every outdoor scan measured (>= 11.6 m: KITTI and the simulated
+  /// sets), so outdoor scans keep s = 1 and their figures.
+  double reference_std_m = 10.0;
+  double min_scale = 0.05;
+};
+
 /// Checks of each input cloud before any stage (docs/robustness.md).
 struct InputOptions {
   std::size_t min_points = 100;  ///< distinct points after the voxel grid, per cloud
@@ -58,11 +74,12 @@ struct InputOptions {
   /// networks see the coordinates they were trained on.
   double recentre_beyond_m = 20.0;
   /// Scene-scale check: a cloud (of at least min_points points) whose largest
-  /// principal standard deviation is below this (m) is not registered
-  /// (Status::degenerate). The metric gates and the model fit outdoor scans
-  /// (>= 11.6 m); scenes of <= 3.6 m gave wrong answers that passed every
-  /// final check (docs/robustness.md). 0 disables.
+  /// principal standard deviation is below this times the scale s (m) is not
+  /// registered (Status::degenerate). The metric gates and the model fit
+  /// outdoor scans (>= 11.6 m); scenes of <= 3.6 m at s = 1 gave wrong answers
+  /// that passed every final check (docs/robustness.md). 0 disables.
   double min_scene_std_m = 6.0;
+  SceneScaleOptions scale{};
 };
 
 /// The GMM stage (eq. 1-2) and the ground mask after it.
@@ -176,12 +193,9 @@ struct has_compute_levels<T, std::void_t<decltype(std::declval<const T&>().compu
     : std::true_type {};
 }  // namespace detail
 
-/// Empty when `points` spans a scene the pipeline is made for, else why not
-/// (the scene-scale check of PipelineOptions::input.min_scene_std_m). Clouds of
-/// fewer than min_points points, or narrower than 0.1 m in every direction
-/// (one voxel), are left to the voxel-count check.
-inline std::string scene_too_small(const Points3f& cloud, const PipelineOptions& options) {
-  if (options.input.min_scene_std_m <= 0.0 || cloud.cols() < static_cast<Eigen::Index>(options.input.min_points)) return "";
+/// Standard deviations of a cloud along its principal axes, ascending (m).
+inline Eigen::Vector3d principal_stds(const Points3f& cloud) {
+  if (cloud.cols() == 0) return Eigen::Vector3d::Zero();
   // Two streaming passes: a whole-cloud matrix product with copies took ~30 ms per KITTI scan.
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   for (Eigen::Index i = 0; i < cloud.cols(); ++i) sum += cloud.col(i).cast<double>();
@@ -192,29 +206,48 @@ inline std::string scene_too_small(const Points3f& cloud, const PipelineOptions&
     scatter.noalias() += d * d.transpose();
   }
   const Eigen::Matrix3d covariance = scatter / static_cast<double>(cloud.cols());
-  const Eigen::Vector3d variances = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(covariance, Eigen::EigenvaluesOnly)
-                                        .eigenvalues()
-                                        .cwiseMax(0.0);  // ascending
-  const double largest = std::sqrt(variances(2));
-  if (largest >= options.input.min_scene_std_m || largest < 0.1) return "";
+  return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(covariance, Eigen::EigenvaluesOnly).eigenvalues().cwiseMax(0.0).cwiseSqrt();
+}
+
+/// The scale s of PipelineOptions::input.scale for a scene whose largest
+/// principal standard deviation is `largest_std_m`.
+inline double scene_scale(double largest_std_m, const SceneScaleOptions& o) {
+  if (!o.automatic) return o.fixed;
+  return std::min(1.0, std::max(o.min_scale, largest_std_m / o.reference_std_m));
+}
+
+/// Empty when a cloud of these principal standard deviations (`stds`, of the
+/// input, ascending) spans a scene the pipeline is made for at scale `scale`,
+/// else why not (PipelineOptions::input.min_scene_std_m). Clouds of fewer
+/// than min_points points, or narrower than 0.1 m in every direction (one
+/// voxel at s = 1), are left to the voxel-count check.
+inline std::string scene_too_small(const Eigen::Vector3d& stds, Eigen::Index points, double scale,
+                                   const PipelineOptions& options) {
+  const double needed = options.input.min_scene_std_m * scale;
+  if (needed <= 0.0 || points < static_cast<Eigen::Index>(options.input.min_points)) return "";
+  if (stds(2) >= needed || stds(2) < 0.1 * scale) return "";
   char text[512];
   std::snprintf(text, sizeof text,
                 "spans too small a scene for this pipeline: standard deviations %.2f, %.2f, %.2f m along its "
-                "principal axes, the largest must reach %.2f m (PipelineOptions::input.min_scene_std_m); its gates and "
-                "model are made for outdoor scans (indoor scenes are not supported)",
-                largest, std::sqrt(variances(1)), std::sqrt(variances(0)), options.input.min_scene_std_m);
+                "principal axes, the largest must reach %.2f m (PipelineOptions::input.min_scene_std_m %.2f times "
+                "the scale %.3g, input.scale); below it the gates and the model are too coarse for the scene",
+                stds(2), stds(1), stds(0), needed, options.input.min_scene_std_m, scale);
   return text;
 }
 
 /// Preprocessing of one cloud: the voxel grid and subset, the kd-tree and
 /// the degeneracy tests (no superpoints yet).
+/// `raw` is in the pipeline's scaled coordinates (input / `scale`) and `stds`
+/// are the input's principal_stds(); scale 1 and the stds of `raw` by default.
 template <class Sampler>
 CloudFeatures preprocess_cloud(const Points3f& raw, std::uint64_t seed, const Sampler& sampler,
-                               const PipelineOptions& options) {
+                               const PipelineOptions& options, double scale = 1.0,
+                               const Eigen::Vector3d* stds = nullptr) {
   using clock = std::chrono::steady_clock;
   CloudFeatures f;
   auto t0 = clock::now();
-  f.scene_too_small = scene_too_small(raw, options);
+  f.scale = scale;
+  f.scene_too_small = scene_too_small(stds ? *stds : principal_stds(raw), raw.cols(), scale, options);
   PreprocessResult pre = sampler(raw, seed);
   f.dense = std::move(pre.points);
   f.voxels = pre.voxels;
@@ -364,13 +397,22 @@ class Pipeline {
 
   /// Describes one scan for register_frames (pipeline/frame.hpp says what is
   /// computed now and what lazily). Accepts any cloud type with cloud_traits;
-  /// throws invalid_argument on an empty cloud or NaN/Inf coordinates.
+  /// throws invalid_argument on an empty cloud or NaN/Inf coordinates. The
+  /// scale (input.scale) is this cloud's own; frames registered together need
+  /// one scale, so a sequence describes its later scans with
+  /// describe_frame(cloud, first.scale) (Odometry does).
   template <class Cloud>
   Frame describe_frame(const Cloud& cloud) const {
-    const Eigen::Vector3d centroid = checked_centroid(cloud, "describe_frame");
-    validate_options();
-    const Eigen::Vector3d origin = centroid.norm() <= options.input.recentre_beyond_m ? Eigen::Vector3d::Zero() : centroid;
-    return describe_local(shifted_points(cloud, origin), origin);
+    return describe_frame_at(cloud, nullptr);
+  }
+
+  /// As above at a given scale s (> 0): the cloud is divided by s before any stage.
+  template <class Cloud>
+  Frame describe_frame(const Cloud& cloud, double scale) const {
+    if (!(scale > 0.0 && std::isfinite(scale))) {
+      throw invalid_argument("describe_frame: the scale must be finite and > 0, found " + std::to_string(scale));
+    }
+    return describe_frame_at(cloud, &scale);
   }
 
   /// Computes a frame's lazy parts now (superpoints, descriptors, and the
@@ -411,9 +453,16 @@ class Pipeline {
     // Both clouds shift by the target's centroid (docs/pipeline.md).
     const Eigen::Vector3d offset =
         target_centroid.norm() <= options.input.recentre_beyond_m ? Eigen::Vector3d::Zero() : target_centroid;
-    const Points3f source_points = shifted_points(source, offset);
-    const Points3f target_points = shifted_points(target, offset);
+    Points3f source_points = shifted_points(source, offset);
+    Points3f target_points = shifted_points(target, offset);
     const auto start = std::chrono::steady_clock::now();
+    // One scale for both clouds, from the smaller scene (input.scale).
+    const Eigen::Vector3d stds[2] = {principal_stds(source_points), principal_stds(target_points)};
+    const double scale = scene_scale(std::min(stds[0](2), stds[1](2)), options.input.scale);
+    if (scale != 1.0) {
+      source_points /= static_cast<float>(scale);
+      target_points /= static_cast<float>(scale);
+    }
     Frame frames[2];
     const Points3f* raw[2] = {&source_points, &target_points};
     // One subset seed for both clouds: the same input gives the same subset.
@@ -425,7 +474,7 @@ class Pipeline {
 #endif
     for (int c = 0; c < 2; ++c) {
       try {
-        frames[c] = describe_local(*raw[c], offset);
+        frames[c] = describe_local(*raw[c], offset, scale, stds[c]);
         ensure_levels(frames[c]);
       } catch (...) {
         failed[c] = std::current_exception();
@@ -462,6 +511,18 @@ class Pipeline {
     return sum / static_cast<double>(n);
   }
 
+  template <class Cloud>
+  Frame describe_frame_at(const Cloud& cloud, const double* fixed_scale) const {
+    const Eigen::Vector3d centroid = checked_centroid(cloud, "describe_frame");
+    validate_options();
+    const Eigen::Vector3d origin = centroid.norm() <= options.input.recentre_beyond_m ? Eigen::Vector3d::Zero() : centroid;
+    Points3f points = shifted_points(cloud, origin);
+    const Eigen::Vector3d stds = principal_stds(points);
+    const double scale = fixed_scale ? *fixed_scale : scene_scale(stds(2), options.input.scale);
+    if (scale != 1.0) points /= static_cast<float>(scale);
+    return describe_local(points, origin, scale, stds);
+  }
+
   /// The cloud minus `origin` (subtracted in double), in float.
   template <class Cloud>
   static Points3f shifted_points(const Cloud& cloud, const Eigen::Vector3d& origin) {
@@ -474,11 +535,12 @@ class Pipeline {
     return out;
   }
 
-  /// Preprocessing of a cloud already shifted by `origin`; levels and normals come later.
-  Frame describe_local(const Points3f& points, const Eigen::Vector3d& origin) const {
+  /// Preprocessing of a cloud already shifted by `origin` and divided by
+  /// `scale` (`stds`: the input's principal_stds); levels and normals come later.
+  Frame describe_local(const Points3f& points, const Eigen::Vector3d& origin, double scale, const Eigen::Vector3d& stds) const {
     const auto start = std::chrono::steady_clock::now();
     Frame f;
-    f.features = preprocess_cloud(points, options.seed, sampler, options);
+    f.features = preprocess_cloud(points, options.seed, sampler, options, scale, &stds);
     f.origin = origin;
     f.seed = options.seed;
     f.level_sizes = detector.sizes;
@@ -522,6 +584,7 @@ class Pipeline {
     if (f.seed != options.seed || f.level_sizes != detector.sizes) {
       throw invalid_argument(what + " was described by a pipeline with another seed or other levels");
     }
+    if (!(f.scale() > 0.0)) throw invalid_argument(what + " has a scale of " + std::to_string(f.scale()) + "; expected > 0");
   }
 
   /// A guess within 1e-3 of a rigid transform (as the KITTI readers accept,
@@ -542,21 +605,38 @@ class Pipeline {
     return rigid;
   }
 
-  /// register_frames in the frames' local coordinates, then back:
-  /// T = translation(o_t) * T_local * translation(-o_s).
+  /// register_frames in the frames' local coordinates, then back: with the
+  /// scale s, T = translation(o_t) * [R | s t_local] * translation(-o_s).
   RegistrationResult register_frames_impl(Frame& source, Frame& target, const Transform* guess) const {
     require_frame(source, "register_frames: the source frame");
     require_frame(target, "register_frames: the target frame");
+    if (source.scale() != target.scale()) {
+      throw invalid_argument("register_frames: the source frame was described at scale " + std::to_string(source.scale()) +
+                             " and the target at " + std::to_string(target.scale()) +
+                             "; describe both at one scale (describe_frame(cloud, scale))");
+    }
     validate_options();
     const Eigen::Vector3d& o_s = source.origin;
     const Eigen::Vector3d& o_t = target.origin;
+    const double scale = source.scale();
     const bool shifted = !o_s.isZero() || !o_t.isZero();
     Transform guess_local = Transform::Identity();
     if (guess) {
       guess_local = *guess;
       guess_local.block<3, 1>(0, 3) += guess->block<3, 3>(0, 0) * o_s - o_t;
+      guess_local.block<3, 1>(0, 3) /= scale;
     }
     RegistrationResult r = register_local(source, target, guess ? &guess_local : nullptr);
+    if (scale != 1.0) {
+      const auto unscale = [scale](Transform& T) { T.block<3, 1>(0, 3) *= scale; };
+      unscale(r.T_target_source);
+      unscale(r.T_coarse);
+      for (Transform& T : r.T_fine_steps) unscale(T);
+      // The translation part of the tangent (v) is in scaled units: v = s v_local.
+      Information6d D_inverse = Information6d::Identity();
+      D_inverse.bottomRightCorner<3, 3>() /= scale;
+      r.information = D_inverse * r.information * D_inverse;
+    }
     if (shifted) {
       const auto shift_back = [&o_s, &o_t](Transform& T) { T.block<3, 1>(0, 3) += o_t - T.block<3, 3>(0, 0) * o_s; };
       shift_back(r.T_target_source);
@@ -802,6 +882,18 @@ class Pipeline {
     dense_refine_and_verify(r, src, tgt, dense_ms);
   }
 
+  /// The final check's options in the coordinates of a scene at scale s. Its
+  /// gates scale with the scene, except two that stay in metres: the size
+  /// that tells a room from a street, and the weak-direction gate, which must
+  /// bridge the sensor's ring spacing (a sparse VLP-16's right indoor answers
+  /// failed it at 0.3 s m: docs/indoor.md).
+  DenseVerifierOptions scaled_check(double scale) const {
+    DenseVerifierOptions check = options.dense.check;
+    check.symmetry.shifts_below_std_m /= scale;
+    check.support_gate_m /= scale;
+    return check;
+  }
+
   /// The dense refinement from r.T_target_source and the final check (or,
   /// without the dense refinement, the superpoint verifier); sets r's
   /// transform, support ratios, information and status. The tail of
@@ -834,8 +926,8 @@ class Pipeline {
     // Dense refinement on the preprocessed clouds (default preset only), then its verifier.
     const PointToPlaneIcpResult icp =
         dense_refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, r.T_target_source);
-    const DenseCheck check = DenseVerifier{options.dense.check}.check(icp, *src.dense_tree, tgt.refinement_tree(),
-                                                                      tgt.refinement_normals, tgt.weak_direction);
+    const DenseCheck check = DenseVerifier{scaled_check(tgt.scale)}.check(icp, *src.dense_tree, tgt.refinement_tree(),
+                                                                          tgt.refinement_normals, tgt.weak_direction);
     dense_ms += detail::elapsed_ms(t);
     r.T_target_source = icp.T_target_source;
     r.information = icp.information;
@@ -926,6 +1018,12 @@ class Pipeline {
     }
     if (!(options.input.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: input.recentre_beyond_m must be >= 0");
     if (!(options.input.min_scene_std_m >= 0.0)) throw invalid_argument("Pipeline: input.min_scene_std_m must be >= 0");
+    const SceneScaleOptions& sc = options.input.scale;
+    if (!(sc.fixed > 0.0 && std::isfinite(sc.fixed))) throw invalid_argument("Pipeline: input.scale.fixed must be finite and > 0");
+    if (!(sc.min_scale > 0.0 && sc.min_scale <= 1.0)) throw invalid_argument("Pipeline: input.scale.min_scale must be in (0, 1]");
+    if (!(sc.reference_std_m > 0.0 && std::isfinite(sc.reference_std_m))) {
+      throw invalid_argument("Pipeline: input.scale.reference_std_m must be finite and > 0");
+    }
     validate_levels();
   }
 

@@ -74,7 +74,7 @@ struct SymmetryCheckOptions {
   /// In larger scenes (streets), shifts by +-these (m) along the less
   /// constrained wall axis, which the answer must beat by street_shift_margin
   /// only (docs/result.md). Empty: none.
-  std::vector<double> street_shifts_m = {2.0};
+  std::vector<double> street_shifts_m = {1.0, 2.0};
   double street_shift_margin = 0.0;
 };
 
