@@ -125,6 +125,7 @@ TEST_CASE("pipeline input checks", "[pipeline]") {
   rejected([](eadreg::PipelineOptions& o) { o.coarse.support_gate_m = 0.0; }, "coarse.support_gate_m");
   rejected([](eadreg::PipelineOptions& o) { o.coarse.retry_k = -1; }, "coarse.retry_k");
   rejected([](eadreg::PipelineOptions& o) { o.dense.check.support_gate_m = 0.0; }, "support_gate_m");
+  rejected([](eadreg::PipelineOptions& o) { o.dense.local_minimum_restarts = -1; }, "dense.local_minimum_restarts");
   // A model trained on other descriptors cannot drive this pipeline.
   CHECK_THROWS_WITH(eadreg::Pipeline<>(eadreg::Model::from_weights(eadreg_test::fixture_weights(16))),
                     Catch::Contains("16-d"));

@@ -197,6 +197,26 @@ TEST_CASE("symmetry: furniture breaks the symmetry: the right answer is ok, the 
   }
 }
 
+TEST_CASE("symmetry: an answer beside the right one is pointed to the better supported pose next to it", "[symmetry]") {
+  // 0.3 m above the truth the floor and ceiling miss the plane gate; the
+  // alternatives refine back onto the truth, within the same-pose radius,
+  // so they are not symmetric alternatives but a better answer nearby.
+  const eadreg::SymmetryCheck check;
+  const Case c = make_case(Scene::room, true);
+  const eadreg::KdTree3f tree(c.target);
+  const eadreg::SymmetryCheckResult right = check.check(c.source, c.T_target_source, tree, c.target_normals);
+  CHECK(right.better_nearby == -1);
+  eadreg::Transform lifted = c.T_target_source;
+  lifted(2, 3) += 0.3;
+  const eadreg::SymmetryCheckResult off = check.check(c.source, lifted, tree, c.target_normals);
+  CAPTURE(off.answer_support, off.message);
+  REQUIRE(off.better_nearby >= 0);
+  const eadreg::SymmetryAlternative& nearby = off.alternatives[static_cast<std::size_t>(off.better_nearby)];
+  CHECK(nearby.same_as_answer);
+  CHECK(nearby.support > off.answer_support + check.options.min_support_margin);
+  CHECK((nearby.T_target_source.topRightCorner<3, 1>() - c.T_target_source.topRightCorner<3, 1>()).norm() < 0.05);
+}
+
 TEST_CASE("symmetry: a non-symmetric room and a simulated street keep the right answer ok", "[symmetry]") {
   const eadreg::SymmetryCheck check;
   {

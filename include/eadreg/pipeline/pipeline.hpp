@@ -141,6 +141,9 @@ struct DenseStageOptions {
   /// The final check after the refinement (solver/dense_verifier.hpp; its
   /// thresholds: docs/result.md).
   DenseVerifierOptions check{};
+  /// Times the refinement starts again from a better supported pose that the
+  /// symmetry check found next to the answer (DenseCheck::T_better_nearby).
+  int local_minimum_restarts = 1;
 };
 
 /// Run-time settings, one group per stage. Zero for a count means "as the
@@ -924,10 +927,16 @@ class Pipeline {
       return;
     }
     // Dense refinement on the preprocessed clouds (default preset only), then its verifier.
-    const PointToPlaneIcpResult icp =
+    const DenseVerifier verifier{scaled_check(tgt.scale)};
+    PointToPlaneIcpResult icp =
         dense_refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, r.T_target_source);
-    const DenseCheck check = DenseVerifier{scaled_check(tgt.scale)}.check(icp, *src.dense_tree, tgt.refinement_tree(),
-                                                                          tgt.refinement_normals, tgt.weak_direction);
+    DenseCheck check = verifier.check(icp, *src.dense_tree, tgt.refinement_tree(), tgt.refinement_normals, tgt.weak_direction);
+    // A better supported pose next to the answer: the refinement stopped in a
+    // local minimum; it starts again from there (docs/result.md).
+    for (int restart = 0; restart < options.dense.local_minimum_restarts && check.T_better_nearby; ++restart) {
+      icp = dense_refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, *check.T_better_nearby);
+      check = verifier.check(icp, *src.dense_tree, tgt.refinement_tree(), tgt.refinement_normals, tgt.weak_direction);
+    }
     dense_ms += detail::elapsed_ms(t);
     r.T_target_source = icp.T_target_source;
     r.information = icp.information;
@@ -1017,6 +1026,7 @@ class Pipeline {
       require_valid(options.dense.voxel_normals, "Pipeline: dense.voxel_normals");
     }
     if (!(options.input.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: input.recentre_beyond_m must be >= 0");
+    if (options.dense.local_minimum_restarts < 0) throw invalid_argument("Pipeline: dense.local_minimum_restarts must be >= 0");
     if (!(options.input.min_scene_std_m >= 0.0)) throw invalid_argument("Pipeline: input.min_scene_std_m must be >= 0");
     const SceneScaleOptions& sc = options.input.scale;
     if (!(sc.fixed > 0.0 && std::isfinite(sc.fixed))) throw invalid_argument("Pipeline: input.scale.fixed must be finite and > 0");

@@ -6,6 +6,7 @@
 // alternatives. Not part of the paper; what each threshold separates, as
 // measured: docs/result.md.
 #include <algorithm>
+#include <optional>
 #include <string>
 
 #include "eadreg/core/error.hpp"
@@ -42,6 +43,9 @@ struct DenseCheck {
   double weak_direction_support = 0.0;  ///< always measured
   double symmetry_margin = 0.0;         ///< SymmetryCheckResult::margin; 0 when the symmetry check did not run
   std::string message;                  ///< why not ok
+  /// SymmetryCheckResult::better_nearby's pose, when there was one: where the
+  /// refinement should start again.
+  std::optional<Transform> T_better_nearby;
   bool ok() const { return verdict == DenseVerdict::ok; }
 };
 
@@ -89,6 +93,9 @@ struct DenseVerifier {
       const SymmetryCheckResult symmetry =
           SymmetryCheck{options.symmetry}.check(source_tree.points(), icp.T_target_source, target_tree, target_normals);
       c.symmetry_margin = symmetry.margin;
+      if (symmetry.better_nearby >= 0) {
+        c.T_better_nearby = symmetry.alternatives[static_cast<std::size_t>(symmetry.better_nearby)].T_target_source;
+      }
       if (!symmetry.ok) {
         c.verdict = DenseVerdict::ambiguous;
         c.message = symmetry.message;

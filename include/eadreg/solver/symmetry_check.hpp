@@ -89,6 +89,10 @@ struct SymmetryAlternative {
 
 struct SymmetryCheckResult {
   bool ok = true;                      ///< no alternative comes within the margin
+  /// An alternative that refined back to within the same-pose radius of the
+  /// answer but is better supported than it by min_support_margin: the
+  /// refinement stopped in a local minimum next to it (-1: none).
+  int better_nearby = -1;
   double answer_support = 0.0;         ///< support() of the answer
   double best_alternative_support = 0.0;
   double margin = 0.0;                 ///< answer_support - best_alternative_support (1 when none counted)
@@ -229,7 +233,14 @@ class SymmetryCheck {
     double failed_support = 0.0;
     for (std::size_t a = 0; a < result.alternatives.size(); ++a) {
       const SymmetryAlternative& alt = result.alternatives[a];
-      if (alt.same_as_answer) continue;
+      if (alt.same_as_answer) {
+        const bool better = alt.support - result.answer_support > options.min_support_margin;
+        if (better && (result.better_nearby < 0 ||
+                       alt.support > result.alternatives[static_cast<std::size_t>(result.better_nearby)].support)) {
+          result.better_nearby = static_cast<int>(a);
+        }
+        continue;
+      }
       if (result.best_alternative < 0 || alt.support > result.best_alternative_support) {
         result.best_alternative = static_cast<int>(a);
         result.best_alternative_support = alt.support;
