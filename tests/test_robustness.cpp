@@ -819,6 +819,8 @@ TEST_CASE("scale: at a fixed scale s a cloud times s gives the answer times s, t
   const RegistrationResult half = eadreg::ModelPipeline(shipped_model(), fixed_scale(0.5)).register_pair(source_half, target_half);
   REQUIRE(full.ok());
   REQUIRE(half.ok());
+  CHECK(full.scale == 1.0);
+  CHECK(half.scale == 0.5);
   CHECK(half.T_target_source.topLeftCorner<3, 3>() == full.T_target_source.topLeftCorner<3, 3>());
   CHECK(half.T_target_source.topRightCorner<3, 1>() == 0.5 * full.T_target_source.topRightCorner<3, 1>());
   CHECK(half.T_coarse.topRightCorner<3, 1>() == 0.5 * full.T_coarse.topRightCorner<3, 1>());
@@ -842,6 +844,7 @@ TEST_CASE("scale: KITTI-like scans scaled by 0.1 are registered at their own sca
   const RegistrationResult r = eadreg::align(source, target, options);
   INFO(eadreg::to_string(r.status) << ": " << r.message);
   CHECK(r.status == Status::ok);
+  CHECK(r.scale < 0.2);
   CHECK(rte(r.T_target_source, truth) < 0.01);
   CHECK(rre(r.T_target_source, truth) < 0.2);
 

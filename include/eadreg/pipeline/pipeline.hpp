@@ -630,6 +630,7 @@ class Pipeline {
       guess_local.block<3, 1>(0, 3) /= scale;
     }
     RegistrationResult r = register_local(source, target, guess ? &guess_local : nullptr);
+    r.scale = scale;
     if (scale != 1.0) {
       const auto unscale = [scale](Transform& T) { T.block<3, 1>(0, 3) *= scale; };
       unscale(r.T_target_source);
