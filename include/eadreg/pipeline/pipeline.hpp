@@ -56,8 +56,8 @@ struct SceneScaleOptions {
   /// describe_frame); false: s = `fixed`.
   bool automatic = true;
   double fixed = 1.0;
-  /// Below every outdoor scan measured (>= 11.6 m: KITTI and the simulated
-  /// sets), so outdoor scans keep s = 1 and their figures.
+  /// Below every outdoor scan measured (KITTI >= 11.6 m, the simulated sets
+  /// >= 11.1 m), so outdoor scans keep s = 1 and their figures.
   double reference_std_m = 10.0;
   double min_scale = 0.05;
 };
