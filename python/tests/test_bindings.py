@@ -250,20 +250,13 @@ def test_api(args):
     assert kitti["icp_target_points"] == 8192, kitti["icp_target_points"]
     assert kitti["icp_normals"] == "voxels" and kitti["icp_normal_voxels"] == 8, (kitti["icp_normals"], kitti["icp_normal_voxels"])
     assert kitti["scale"] == "auto" and kitti["min_scene_std_m"] == 6.0, (kitti["scale"], kitti["min_scene_std_m"])
-    for bad in ("half", 0.0, float("nan")):
+    for name, bad in [("scale", "half"), ("scale", 0.0), ("scale", float("nan")), ("icp_normals", "planes"), ("icp_normals", 3)]:
         try:
-            eadreg.align(tiny, tiny, model=model, scale=bad)
+            eadreg.align(tiny, tiny, model=model, **{name: bad})
         except (ValueError, TypeError) as e:
-            assert "scale" in str(e), e
+            assert name in str(e), e
         else:
-            raise AssertionError("scale=%r was accepted" % (bad,))
-    for bad in ("planes", 3):
-        try:
-            eadreg.align(tiny, tiny, model=model, icp_normals=bad)
-        except (ValueError, TypeError) as e:
-            assert "icp_normals" in str(e), e
-        else:
-            raise AssertionError("icp_normals=%r was accepted" % (bad,))
+            raise AssertionError("%s=%r was accepted" % (name, bad))
     for name in kitti:
         if name != "threads":
             eadreg.align(tiny, tiny, model=model, **{name: kitti[name]})  # accepted (too few points: fast)

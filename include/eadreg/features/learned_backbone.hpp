@@ -91,14 +91,8 @@ struct LearnedDescriptor {
     DetectedLevels d;
     if (!picked.empty()) {
       const std::vector<std::uint32_t>& coarse = picked.front().indices;  // into the candidates
-      const auto n = static_cast<Eigen::Index>(coarse.size());
-      d.coarse_knn.resize(graph.local.rows(), n);
-      d.coarse_knn_squared_distances.resize(graph.local.rows(), n);
-      for (Eigen::Index j = 0; j < n; ++j) {
-        d.coarse_knn.col(j) = graph.local.col(static_cast<Eigen::Index>(coarse[static_cast<std::size_t>(j)]));
-        d.coarse_knn_squared_distances.col(j) =
-            graph.local_squared_distances.col(static_cast<Eigen::Index>(coarse[static_cast<std::size_t>(j)]));
-      }
+      d.coarse_knn = graph.local(Eigen::all, coarse);
+      d.coarse_knn_squared_distances = graph.local_squared_distances(Eigen::all, coarse);
     }
     for (SuperpointLevel& level : picked) {
       DescriptorSet set;

@@ -67,7 +67,6 @@ struct Frame {
   /// when it is farther than PipelineOptions::input.recentre_beyond_m from the
   /// origin (UTM coordinates), else zero (sensor-frame scans are not shifted).
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
-
   bool levels_ready = false;   ///< superpoints and descriptors computed (or not needed: too few points, degenerate, scene too small)
   bool normals_ready = false;  ///< refinement_normals and weak_direction computed
   /// What it was described with; register_frames rejects a frame described

@@ -459,15 +459,18 @@ class Pipeline {
     Points3f source_points = shifted_points(source, offset);
     Points3f target_points = shifted_points(target, offset);
     const auto start = std::chrono::steady_clock::now();
+    Points3f* raw[2] = {&source_points, &target_points};
     // One scale for both clouds, from the smaller scene (input.scale).
-    const Eigen::Vector3d stds[2] = {principal_stds(source_points), principal_stds(target_points)};
+    Eigen::Vector3d stds[2];
+#if defined(_OPENMP)
+#pragma omp parallel for num_threads(options.threads > 1 ? 2 : 1) schedule(static)
+#endif
+    for (int c = 0; c < 2; ++c) stds[c] = principal_stds(*raw[c]);
     const double scale = scene_scale(std::min(stds[0](2), stds[1](2)), options.input.scale);
     if (scale != 1.0) {
-      source_points /= static_cast<float>(scale);
-      target_points /= static_cast<float>(scale);
+      for (Points3f* points : raw) *points /= static_cast<float>(scale);
     }
     Frame frames[2];
-    const Points3f* raw[2] = {&source_points, &target_points};
     // One subset seed for both clouds: the same input gives the same subset.
     // An exception must not leave an OpenMP region (std::terminate): each is
     // kept and the first rethrown after it.
