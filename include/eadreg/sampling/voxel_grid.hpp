@@ -18,7 +18,6 @@
 #include <cstdint>
 #include <limits>
 #include <string>
-#include <unordered_map>
 #include <vector>
 
 #include "eadreg/core/error.hpp"
@@ -49,6 +48,44 @@ struct VoxelGridResult {
 /// Largest number of voxels a cloud may span along one axis (21 bits each
 /// are packed into one 64-bit key).
 inline constexpr std::int64_t kVoxelGridMaxVoxelsPerAxis = std::int64_t{1} << 21;
+
+namespace detail {
+
+// Voxel numbers by packed key: linear probing in a power-of-two table at most
+// half full. Keys use 63 bits, so all ones marks an empty slot.
+class VoxelKeyTable {
+ public:
+  explicit VoxelKeyTable(std::size_t max_keys) {
+    std::size_t capacity = 16;
+    int bits = 4;
+    while (capacity < 2 * max_keys) capacity *= 2, ++bits;
+    keys_.assign(capacity, kEmpty);
+    values_.resize(capacity);
+    mask_ = capacity - 1;
+    shift_ = 64 - bits;
+  }
+  // The value stored for `key`, or `value` after storing it.
+  std::uint32_t find_or_insert(std::uint64_t key, std::uint32_t value) {
+    // Fibonacci hashing: the product's high bits depend on every axis.
+    std::size_t slot = static_cast<std::size_t>((key * 0x9E3779B97F4A7C15ull) >> shift_);
+    while (keys_[slot] != kEmpty) {
+      if (keys_[slot] == key) return values_[slot];
+      slot = (slot + 1) & mask_;
+    }
+    keys_[slot] = key;
+    values_[slot] = value;
+    return value;
+  }
+
+ private:
+  static constexpr std::uint64_t kEmpty = ~std::uint64_t{0};
+  std::vector<std::uint64_t> keys_;
+  std::vector<std::uint32_t> values_;
+  std::size_t mask_ = 0;
+  int shift_ = 60;
+};
+
+}  // namespace detail
 
 /// Downsamples a 3xN cloud on a voxel grid. Throws invalid_argument on an
 /// empty cloud, NaN/Inf coordinates, a voxel size that is not finite and > 0,
@@ -92,10 +129,10 @@ inline VoxelGridResult voxel_grid(const Points3f& points, const VoxelGridParams&
   }
 
   // Hashing the packed key and numbering voxels as they first appear beats
-  // sorting the keys by ~4x on a KITTI scan (bench/README.md).
+  // sorting the keys by ~4x on a KITTI scan; an open-addressing table of
+  // packed keys beats std::unordered_map by ~2x more (bench/README.md).
   const auto n = static_cast<std::size_t>(points.cols());
-  std::unordered_map<std::uint64_t, std::uint32_t> voxel_of_key;
-  voxel_of_key.reserve(n / 2 + 1);
+  detail::VoxelKeyTable voxel_of_key(n);
   VoxelGridResult result;
   result.voxel_of_point.resize(n);
   std::vector<Eigen::Vector3d> sums;
@@ -107,9 +144,9 @@ inline VoxelGridResult voxel_grid(const Points3f& points, const VoxelGridParams&
       const auto index = static_cast<std::int64_t>(std::floor(static_cast<double>(points(a, col)) / voxel)) - base[a];
       key |= static_cast<std::uint64_t>(index) << (21 * a);
     }
-    const auto inserted = voxel_of_key.try_emplace(key, static_cast<std::uint32_t>(result.first_indices.size()));
-    const std::uint32_t v = inserted.first->second;
-    if (inserted.second) {
+    const auto next = static_cast<std::uint32_t>(result.first_indices.size());
+    const std::uint32_t v = voxel_of_key.find_or_insert(key, next);
+    if (v == next) {
       result.first_indices.push_back(static_cast<std::uint32_t>(i));
       result.counts.push_back(0);
       if (centroid) sums.emplace_back(Eigen::Vector3d::Zero());
