@@ -61,9 +61,11 @@ class Linear {
       throw invalid_argument("Linear: input has " + std::to_string(input.rows()) + " channels, layer expects " +
                              std::to_string(in_features()));
     }
+    // The bias first, then the product added to it: `=` would zero the
+    // output before the product and take another pass for the bias.
     output.resize(out_features(), input.cols());
-    output.noalias() = weight_ * input;
-    output.colwise() += bias_;
+    output.colwise() = bias_;
+    output.noalias() += weight_ * input;
   }
 
  private:
