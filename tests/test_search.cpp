@@ -109,6 +109,38 @@ TEST_CASE("KdTree3f survives a move", "[search][kdtree]") {
   CHECK(found.first == 123);
 }
 
+TEST_CASE("KdTree3f reorder_by_leaves stores a permutation of the points and keeps every query exact", "[search][kdtree]") {
+  std::mt19937_64 rng(24);
+  const eadreg::Points3f cloud = random_cloud(3000, 20.0f, rng);
+  const eadreg::Points3f queries = random_cloud(200, 25.0f, rng);
+  eadreg::KdTree3f tree(cloud);
+  const std::vector<std::uint32_t> old_of_new = tree.reorder_by_leaves();
+  REQUIRE(old_of_new.size() == 3000);
+  REQUIRE(std::set<std::uint32_t>(old_of_new.begin(), old_of_new.end()).size() == 3000);
+  for (Eigen::Index i = 0; i < cloud.cols(); ++i) {
+    REQUIRE(tree.points().col(i) == cloud.col(static_cast<Eigen::Index>(old_of_new[static_cast<std::size_t>(i)])));
+  }
+  // Queries answer in the new numbering, against the reordered points.
+  Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic> indices;
+  Eigen::MatrixXf distances;
+  tree.knn_batch(queries, 8, indices, distances);
+  for (Eigen::Index j = 0; j < queries.cols(); ++j) {
+    const Eigen::Vector3f q = queries.col(j);
+    check_knn(brute_distances(tree.points(), q), indices.col(j).data(), distances.col(j).data(), 8, 1e-3);
+    const auto within = tree.nearest_within(q, 4.0f);
+    if (within) CHECK(within->first == indices(0, j));
+  }
+  CHECK(tree.nearest(tree.points().col(17)).first == 17);
+  // Leaf order is a spatial order: consecutive points are much closer than
+  // in the random input order.
+  double step_input = 0.0, step_leaves = 0.0;
+  for (Eigen::Index i = 1; i < cloud.cols(); ++i) {
+    step_input += (cloud.col(i) - cloud.col(i - 1)).norm();
+    step_leaves += (tree.points().col(i) - tree.points().col(i - 1)).norm();
+  }
+  CHECK(step_leaves < 0.25 * step_input);
+}
+
 TEST_CASE("KdTree3f radius search matches brute force", "[search][kdtree]") {
   std::mt19937_64 rng(24);
   const eadreg::Points3f cloud = random_cloud(3000, 10.0f, rng);

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <memory>
+#include <numeric>
 #include <optional>
 #include <string>
 #include <utility>
@@ -57,6 +58,25 @@ class KdTree3f {
   }
 
   const Points3f& points() const { return adaptor_->points; }
+
+  /// Stores the points in the order of the tree's leaves, a spatial order
+  /// (points near in space are mostly near in memory, so a walk through
+  /// them queries one part of a tree after another), and returns the old
+  /// index of each new one. Queries report the new indices afterwards. The
+  /// tree itself is unchanged: its leaves cover the same points.
+  std::vector<std::uint32_t> reorder_by_leaves() {
+    // nanoflann's leaves are ranges of vAcc; storing the points in vAcc's
+    // order makes vAcc the identity.
+    std::vector<std::uint32_t> old_of_new(index_->vAcc.begin(), index_->vAcc.end());
+    const Points3f& old_points = adaptor_->points;
+    Points3f reordered(3, old_points.cols());
+    for (Eigen::Index i = 0; i < reordered.cols(); ++i) {
+      reordered.col(i) = old_points.col(static_cast<Eigen::Index>(old_of_new[static_cast<std::size_t>(i)]));
+    }
+    adaptor_->points = std::move(reordered);
+    std::iota(index_->vAcc.begin(), index_->vAcc.end(), std::uint32_t{0});
+    return old_of_new;
+  }
   Eigen::Index size() const { return adaptor_->points.cols(); }
 
   /// k nearest neighbours of `query`, nearest first. Fewer than k are
