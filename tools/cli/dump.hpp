@@ -71,9 +71,10 @@ inline bool write_dense_pair(const std::string& dir, const Points3f& source, con
   std::filesystem::create_directories(dir);
   for (int c = 0; c < 2; ++c) {
     const std::string side = c == 0 ? "src" : "tgt";
-    const KdTree3f tree(pre[c].points);
-    const BackboneGraph g = backbone_graph(pre[c].points, tree, candidates, local_k, context_k);
-    write_npy_columns(dir + "/" + side + "_dense.npy", pre[c].points);
+    // The pipeline's dense cloud: the subset in its tree's leaf order.
+    const std::unique_ptr<KdTree3f> tree = spatially_ordered_tree(std::move(pre[c].points));
+    const BackboneGraph g = backbone_graph(tree->points(), *tree, candidates, local_k, context_k);
+    write_npy_columns(dir + "/" + side + "_dense.npy", tree->points());
     std::vector<std::int32_t> cand(g.candidates.begin(), g.candidates.end());
     write_npy(dir + "/" + side + "_cand.npy", "<i4", {cand.size()}, cand.data(), sizeof(std::int32_t) * cand.size());
     write_indices(dir + "/" + side + "_local.npy", g.local);

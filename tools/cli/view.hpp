@@ -559,7 +559,7 @@ inline int cmd_view(const std::vector<std::string>& argv) {
       scene.correspondence_note = "no correspondences: the source has only " + std::to_string(dense.voxels) +
                                   " distinct points after the voxel grid";
     } else {
-      const Points3f superpoints = detector(dense.points)[0].points;
+      const Points3f superpoints = detector(spatially_ordered_tree(dense.points)->points())[0].points;
       const Eigen::Index n = std::min(correspondence_count, superpoints.cols());
       const Points3f chosen = superpoints.leftCols(n);
       scene.match_source_identity = chosen;

@@ -252,9 +252,9 @@ CloudFeatures preprocess_cloud(const Points3f& raw, std::uint64_t seed, const Sa
   f.scale = scale;
   f.scene_too_small = scene_too_small(stds ? *stds : principal_stds(raw), raw.cols(), scale, options);
   PreprocessResult pre = sampler(raw, seed);
-  f.dense = std::move(pre.points);
   f.voxels = pre.voxels;
-  f.dense_tree = std::make_unique<KdTree3f>(f.dense);
+  f.dense_tree = spatially_ordered_tree(std::move(pre.points));
+  f.dense = f.dense_tree->points();
   if (f.voxels < static_cast<Eigen::Index>(options.input.min_points)) {
     f.preprocess_ms = detail::elapsed_ms(t0);
     return f;

@@ -6,8 +6,9 @@
 // replacement (a partial Fisher-Yates shuffle), in the random order drawn.
 // With M < N (padding by repetition, as HRegNet): first all M indices in a
 // random order, then N - M indices drawn uniformly with replacement.
-// The order is random on purpose: weighted farthest-point sampling starts
-// from index 0 of its input (DESIGN.md §2).
+// The pipeline stores the subset in its k-d tree's leaf order afterwards
+// (spatially_ordered_tree, pipeline/preprocess.hpp), so its weighted
+// farthest-point sampling starts from the first leaf's point.
 //
 // The draws use std::uniform_int_distribution, so a seed gives the same
 // result on every run with the same standard library.
