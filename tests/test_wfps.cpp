@@ -13,6 +13,7 @@
 
 #include <eadreg/sampling/superpoints.hpp>
 #include <eadreg/sampling/wfps.hpp>
+#include <eadreg/search/kdtree.hpp>
 
 namespace {
 
@@ -78,6 +79,24 @@ TEST_CASE("WFPS equals the reference on grids full of ties and on large clouds",
 
   const eadreg::Points3f big = random_cloud(20000, 21, 60.0f);
   CHECK(eadreg::Wfps<>{}(big, 1024) == reference_wfps(big, Eigen::VectorXf::Ones(big.cols()), 1024));
+}
+
+TEST_CASE("WFPS of spatially ordered points skips the block sort and picks the same", "[wfps]") {
+  // The order only changes which points share a block; PointOrder::spatial
+  // on points in leaf order, or even on shuffled ones, gives the same picks.
+  const eadreg::Points3f big = random_cloud(20000, 22, 60.0f);
+  eadreg::KdTree3f tree(big);
+  tree.reorder_by_leaves();
+  const eadreg::Points3f& leaves = tree.points();
+  const Eigen::VectorXf ones = Eigen::VectorXf::Ones(big.cols());
+  const auto reference = reference_wfps(leaves, ones, 1024);
+  CHECK(eadreg::weighted_farthest_point_sampling(leaves, nullptr, 1024, eadreg::PointOrder::spatial) == reference);
+  CHECK(eadreg::weighted_farthest_point_sampling(leaves, nullptr, 1024) == reference);
+  Eigen::VectorXf w(big.cols());
+  for (Eigen::Index i = 0; i < w.size(); ++i) w(i) = 0.5f + static_cast<float>(i % 7) * 0.1f;
+  CHECK(eadreg::weighted_farthest_point_sampling(leaves, &w, 512, eadreg::PointOrder::spatial) == reference_wfps(leaves, w, 512));
+  CHECK(eadreg::weighted_farthest_point_sampling(big, nullptr, 512, eadreg::PointOrder::spatial) ==
+        reference_wfps(big, ones, 512));
 }
 
 TEST_CASE("plain FPS covers the cloud: covering radius <= separation of the picks", "[wfps]") {
