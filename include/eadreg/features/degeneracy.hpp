@@ -29,8 +29,9 @@ struct DegeneracyOptions {
   /// healthy scans is 0.038 (simulated rural VLP-16; KITTI 00 >= 0.16), a
   /// tunnel gives 0.012, a flat field 0.003. 0 disables.
   double min_normal_spread = 0.02;
-  /// Normals are estimated at about this many evenly strided points.
-  Eigen::Index normal_samples = 1024;
+  /// Normals are estimated at about this many evenly strided points
+  /// (docs/robustness.md: 512 against 1024 moves the spread by <= 16%).
+  Eigen::Index normal_samples = 512;
   NormalOptions normals{};
 };
 
