@@ -882,7 +882,8 @@ TEST_CASE("scale: an indoor handheld walk is registered at its scale, pair and o
   // An HDL-64E carried through corridors and rooms (largest principal std
   // 4.3-5 m): refused at s = 1 by the outdoor scene-size check, registered with
   // the scale rule by the shipped model, and Odometry keeps the first
-  // frame's scale for the frames after it.
+  // frame's scale for the frames after it. A corridor may leave one step
+  // ambiguous (an honest refusal); none may be ok and wrong.
   eadreg::sim::SimConfig cfg;
   cfg.seed = 8005;
   cfg.style = eadreg::sim::SceneStyle::indoor;
@@ -893,7 +894,8 @@ TEST_CASE("scale: an indoor handheld walk is registered at its scale, pair and o
   const eadreg::ModelPipeline outdoor_only(shipped_model(), fixed_scale(1.0));
   eadreg::Odometry<eadreg::ModelPipeline> odometry(pipeline);
   double first_scale = 0.0;
-  for (std::size_t k = 0; k <= 10; k += 5) {
+  int ok_steps = 0;
+  for (std::size_t k = 0; k <= 20; k += 5) {
     const eadreg::sim::SimulatedScan scan = sim.scan(k);
     const double largest_std = eadreg::principal_stds(scan.xyz)(2);
     CAPTURE(k, largest_std);
@@ -905,11 +907,14 @@ TEST_CASE("scale: an indoor handheld walk is registered at its scale, pair and o
       continue;
     }
     INFO(eadreg::to_string(step.result.status) << ": " << step.result.message);
-    REQUIRE(step.result.ok());
+    CHECK(step.result.scale == first_scale);
+    if (!step.result.ok()) continue;
+    ++ok_steps;
     const Transform truth = sim.T_world_sensor(0).inverse() * sim.T_world_sensor(k);
     CHECK(rte(step.T_world_sensor, truth) < 0.05);
     CHECK(rre(step.T_world_sensor, truth) < 0.5);
   }
+  CHECK(ok_steps >= 3);
   const eadreg::sim::SimulatedScan a = sim.scan(20), b = sim.scan(25);
   const Transform truth = sim.T_world_sensor(25).inverse() * sim.T_world_sensor(20);
   const RegistrationResult r = pipeline.register_pair(a.xyz, b.xyz);

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <exception>
+#include <limits>
 #include <memory>
 #include <numeric>
 #include <random>
@@ -893,10 +894,13 @@ class Pipeline {
   /// gates scale with the scene, except two that stay in metres: the size
   /// that tells a room from a street, and the weak-direction gate, which must
   /// bridge the sensor's ring spacing (a sparse VLP-16's right indoor answers
-  /// failed it at 0.3 s m: docs/indoor.md).
+  /// failed it at 0.3 s m: docs/indoor.md). A scene the scale rule shrank
+  /// (s < 1) is a room whatever the extent of its voxelized points, which
+  /// weigh far walls seen through doors as much as the near ones (docs/indoor.md).
   DenseVerifierOptions scaled_check(double scale) const {
     DenseVerifierOptions check = options.dense.check;
-    check.symmetry.shifts_below_std_m /= scale;
+    check.symmetry.shifts_below_std_m =
+        scale < 1.0 ? std::numeric_limits<double>::infinity() : check.symmetry.shifts_below_std_m / scale;
     check.support_gate_m /= scale;
     return check;
   }
