@@ -304,6 +304,9 @@ const std::vector<OptionSetter>& option_setters() {
       {"min_scene_std_m",
        [](O& o, py::handle v) { o.input.min_scene_std_m = real_option("min_scene_std_m", v, 0.0, 1000.0); },
        [](const O& o) { return py::cast(o.input.min_scene_std_m); }},
+      {"max_tilt_deg",
+       [](O& o, py::handle v) { o.coarse.upright.max_tilt_deg = real_option("max_tilt_deg", v, 0.0, 180.0); },
+       [](const O& o) { return py::cast(o.coarse.upright.max_tilt_deg); }},
       {"icp_target_points",
        [](O& o, py::handle v) {
          o.dense.max_target_points = static_cast<std::size_t>(integer_option("icp_target_points", v, 0, 1LL << 30));

@@ -124,6 +124,7 @@ TEST_CASE("pipeline input checks", "[pipeline]") {
   rejected([](eadreg::PipelineOptions& o) { o.coarse.cliques = 0; }, "coarse.cliques");
   rejected([](eadreg::PipelineOptions& o) { o.coarse.support_gate_m = 0.0; }, "coarse.support_gate_m");
   rejected([](eadreg::PipelineOptions& o) { o.coarse.retry_k = -1; }, "coarse.retry_k");
+  rejected([](eadreg::PipelineOptions& o) { o.coarse.upright.max_tilt_deg = 181.0; }, "coarse.upright.max_tilt_deg");
   rejected([](eadreg::PipelineOptions& o) { o.dense.check.support_gate_m = 0.0; }, "support_gate_m");
   rejected([](eadreg::PipelineOptions& o) { o.dense.local_minimum_restarts = -1; }, "dense.local_minimum_restarts");
   // A model trained on other descriptors cannot drive this pipeline.

@@ -5,11 +5,14 @@
 // unconstrained refinement are rejected with their reason.
 #include <catch2/catch.hpp>
 
+#include <cmath>
 #include <random>
+#include <vector>
 
 #include <eadreg/features/normals.hpp>
 #include <eadreg/solver/dense_verifier.hpp>
 #include <eadreg/solver/superpoint_verifier.hpp>
+#include <eadreg/solver/upright_prior.hpp>
 
 namespace {
 
@@ -156,4 +159,27 @@ TEST_CASE("dense verifier: in open country the structure bar follows the target'
   CHECK(fixed_bar.check(open, tree, tree, normals, weak).verdict == eadreg::DenseVerdict::low_support);
   fixed_bar.options.min_structure_of_target_share = -0.1;
   CHECK_THROWS_AS(fixed_bar.check(open, tree, tree, normals, weak), eadreg::invalid_argument);
+}
+
+TEST_CASE("upright prior: answers that turn the vertical past the limit are dropped, in order", "[verifier][upright]") {
+  const auto turned = [](double roll_deg, double yaw_deg) {
+    eadreg::Transform T = eadreg::Transform::Identity();
+    T.topLeftCorner<3, 3>() = (Eigen::AngleAxisd(yaw_deg * M_PI / 180.0, Eigen::Vector3d::UnitZ()) *
+                               Eigen::AngleAxisd(roll_deg * M_PI / 180.0, Eigen::Vector3d::UnitX()))
+                                  .toRotationMatrix();
+    T(0, 3) = roll_deg;  // tells the answers apart
+    return T;
+  };
+  CHECK(eadreg::tilt_deg(turned(0, 170)) == Approx(0.0).margin(1e-9));
+  CHECK(eadreg::tilt_deg(turned(30, 45)) == Approx(30.0));
+  CHECK(eadreg::tilt_deg(turned(180, 0)) == Approx(180.0));
+  const std::vector<eadreg::Transform> answers = {turned(179, 0), turned(10, 90), turned(95, 0), turned(60, -120)};
+  const std::vector<eadreg::Transform> kept = eadreg::upright_answers(answers, {});
+  REQUIRE(kept.size() == 2);
+  CHECK(kept[0](0, 3) == 10.0);
+  CHECK(kept[1](0, 3) == 60.0);
+  CHECK(eadreg::upright_answers(answers, {45.0}).size() == 1);
+  CHECK(eadreg::upright_answers(answers, {180.0}).size() == 4);
+  CHECK_THROWS_WITH(eadreg::upright_answers(answers, {-1.0}), Catch::Contains("max_tilt_deg"));
+  CHECK_THROWS_WITH(eadreg::upright_answers(answers, {std::nan("")}), Catch::Contains("max_tilt_deg"));
 }

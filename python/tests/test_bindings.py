@@ -250,7 +250,9 @@ def test_api(args):
     assert kitti["icp_target_points"] == 8192, kitti["icp_target_points"]
     assert kitti["icp_normals"] == "voxels" and kitti["icp_normal_voxels"] == 8, (kitti["icp_normals"], kitti["icp_normal_voxels"])
     assert kitti["scale"] == "auto" and kitti["min_scene_std_m"] == 6.0, (kitti["scale"], kitti["min_scene_std_m"])
-    for name, bad in [("scale", "half"), ("scale", 0.0), ("scale", float("nan")), ("icp_normals", "planes"), ("icp_normals", 3)]:
+    assert kitti["max_tilt_deg"] == 90.0, kitti["max_tilt_deg"]
+    for name, bad in [("scale", "half"), ("scale", 0.0), ("scale", float("nan")), ("icp_normals", "planes"), ("icp_normals", 3),
+                      ("max_tilt_deg", 181.0)]:
         try:
             eadreg.align(tiny, tiny, model=model, **{name: bad})
         except (ValueError, TypeError) as e:

@@ -27,7 +27,7 @@ constexpr io::NonFinite kScanPolicy = io::NonFinite::drop_where_allowed;
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "icp-normals", "icp-normal-voxel", "icp-normal-voxels", "icp-normal-min-spread", "icp-target-points", "min-consistent", "retry-K", "fine-state", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction", "min-scene-std", "scale"};
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "icp-normals", "icp-normal-voxel", "icp-normal-voxels", "icp-normal-min-spread", "icp-target-points", "min-consistent", "retry-K", "fine-state", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction", "min-scene-std", "scale", "max-tilt"};
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
@@ -174,6 +174,7 @@ inline PipelineOptions pipeline_options(const Args& args, const std::string& def
     if (!o.input.scale.automatic) o.input.scale.fixed = args.real("scale", 1.0, 1e-3, 1e3);
   }
   if (args.has("min-scene-std")) o.input.min_scene_std_m = args.real("min-scene-std", o.input.min_scene_std_m, 0.0, 1000.0);
+  if (args.has("max-tilt")) o.coarse.upright.max_tilt_deg = args.real("max-tilt", o.coarse.upright.max_tilt_deg, 0.0, 180.0);
   if (args.has("min-consistent")) o.coarse.min_consistent = static_cast<int>(args.integer("min-consistent", 4, 1, 10000));
   if (args.has("icp-normal-radius")) {
     o.dense.normals.neighbourhood.radius = static_cast<float>(args.real("icp-normal-radius", 3.0, 0.05, 100.0));

@@ -61,6 +61,7 @@ const char* kPipelineUsage =
     "                  --min-consistent N --retry-K n (0: no retry) --seed S\n"
     "                  --scale auto|S (scene scale: clouds divided by S; auto follows the smaller scene, 1 outdoors)\n"
     "                  --min-scene-std M (refuse scenes narrower than M times the scale; 0: never)\n"
+    "                  --max-tilt DEG (drop coarse answers tilting the vertical by more; 180: keep all)\n"
     "                  --fine-state real|zero|noise (what F_f sees as C_t; zero/noise are ablations)\n"
     "                  --verify-confidence C --verify-inliers R --verify-structure R --verify-weak R\n"
     "                  (the final check without dense refinement, paper preset: docs/result.md)\n"

@@ -43,6 +43,7 @@
 #include "eadreg/solver/superpoint_verifier.hpp"
 #include "eadreg/solver/dense_verifier.hpp"
 #include "eadreg/solver/support.hpp"
+#include "eadreg/solver/upright_prior.hpp"
 #include "eadreg/solver/weighted_kabsch.hpp"
 
 namespace eadreg {
@@ -110,6 +111,9 @@ struct CoarseStageOptions {
   /// coarse stage runs once more with this many candidates per superpoint
   /// (0 or <= K: never).
   int retry_k = 16;
+  /// Coarse answers that turn the vertical upside down are dropped before
+  /// the ranking (solver/upright_prior.hpp).
+  UprightPriorOptions upright{};
 };
 
 /// The fine stage (eq. 10-15, Algorithm 1).
@@ -817,9 +821,10 @@ class Pipeline {
       for (const ConsistencyResult& h : found) {
         if (h.inliers >= options.coarse.min_consistent) coarse_answers.push_back(h.T_target_source);
       }
+      coarse_answers = upright_answers(coarse_answers, options.coarse.upright);
       if (coarse_answers.empty()) {
         r.status = Status::low_confidence;
-        r.message = "no coarse answer is supported by " + std::to_string(options.coarse.min_consistent) +
+        r.message = "no upright coarse answer is supported by " + std::to_string(options.coarse.min_consistent) +
                     " mutually consistent correspondences";
         coarse_ms += detail::elapsed_ms(t);
         return r;
@@ -1028,6 +1033,9 @@ class Pipeline {
     if (options.coarse.hypotheses < 1) throw invalid_argument("Pipeline: coarse.hypotheses must be >= 1");
     if (!(options.coarse.support_gate_m > 0.0)) throw invalid_argument("Pipeline: coarse.support_gate_m must be > 0");
     if (options.coarse.retry_k < 0) throw invalid_argument("Pipeline: coarse.retry_k must be >= 0");
+    if (!(options.coarse.upright.max_tilt_deg >= 0.0 && options.coarse.upright.max_tilt_deg <= 180.0)) {
+      throw invalid_argument("Pipeline: coarse.upright.max_tilt_deg must be in [0, 180]");
+    }
     DenseVerifier{options.dense.check}.validate();
     require_valid_neighbourhood(options.dense.normals.neighbourhood, "Pipeline: dense.normals");
     if (options.dense.normal_method == RefinementNormals::voxel_moments) {
