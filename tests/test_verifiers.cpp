@@ -180,6 +180,6 @@ TEST_CASE("upright prior: answers that turn the vertical past the limit are drop
   CHECK(kept[1](0, 3) == 60.0);
   CHECK(eadreg::upright_answers(answers, {45.0}).size() == 1);
   CHECK(eadreg::upright_answers(answers, {180.0}).size() == 4);
-  CHECK_THROWS_WITH(eadreg::upright_answers(answers, {-1.0}), Catch::Contains("max_tilt_deg"));
+  CHECK_THROWS_WITH(eadreg::upright_answers(answers, {-1.0}), Catch::Contains("UprightPriorOptions.max_tilt_deg"));
   CHECK_THROWS_WITH(eadreg::upright_answers(answers, {std::nan("")}), Catch::Contains("max_tilt_deg"));
 }

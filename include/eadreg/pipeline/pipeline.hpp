@@ -1033,9 +1033,7 @@ class Pipeline {
     if (options.coarse.hypotheses < 1) throw invalid_argument("Pipeline: coarse.hypotheses must be >= 1");
     if (!(options.coarse.support_gate_m > 0.0)) throw invalid_argument("Pipeline: coarse.support_gate_m must be > 0");
     if (options.coarse.retry_k < 0) throw invalid_argument("Pipeline: coarse.retry_k must be >= 0");
-    if (!(options.coarse.upright.max_tilt_deg >= 0.0 && options.coarse.upright.max_tilt_deg <= 180.0)) {
-      throw invalid_argument("Pipeline: coarse.upright.max_tilt_deg must be in [0, 180]");
-    }
+    require_valid(options.coarse.upright, "Pipeline: coarse.upright");
     DenseVerifier{options.dense.check}.validate();
     require_valid_neighbourhood(options.dense.normals.neighbourhood, "Pipeline: dense.normals");
     if (options.dense.normal_method == RefinementNormals::voxel_moments) {

@@ -58,6 +58,7 @@ class KdTree3f {
   }
 
   const Points3f& points() const { return adaptor_->points; }
+  Eigen::Index size() const { return adaptor_->points.cols(); }
 
   /// Stores the points in the order of the tree's leaves, a spatial order
   /// (points near in space are mostly near in memory, so a walk through
@@ -77,7 +78,6 @@ class KdTree3f {
     std::iota(index_->vAcc.begin(), index_->vAcc.end(), std::uint32_t{0});
     return old_of_new;
   }
-  Eigen::Index size() const { return adaptor_->points.cols(); }
 
   /// k nearest neighbours of `query`, nearest first. Fewer than k are
   /// returned only when the tree holds fewer than k points. Throws

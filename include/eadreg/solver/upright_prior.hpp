@@ -26,12 +26,16 @@ inline double tilt_deg(const Transform& T_target_source) {
   return std::acos(cosine) * 180.0 / 3.14159265358979323846;
 }
 
+/// invalid_argument, naming `what`, unless 0 <= max_tilt_deg <= 180.
+inline void require_valid(const UprightPriorOptions& options, const std::string& what) {
+  if (!(options.max_tilt_deg >= 0.0 && options.max_tilt_deg <= 180.0)) {
+    throw invalid_argument(what + ".max_tilt_deg must be in [0, 180], found " + std::to_string(options.max_tilt_deg));
+  }
+}
+
 /// The answers within the prior, in their order.
 inline std::vector<Transform> upright_answers(const std::vector<Transform>& answers, const UprightPriorOptions& options) {
-  if (!(options.max_tilt_deg >= 0.0 && options.max_tilt_deg <= 180.0)) {
-    throw invalid_argument("UprightPriorOptions: max_tilt_deg must be in [0, 180], found " +
-                           std::to_string(options.max_tilt_deg));
-  }
+  require_valid(options, "UprightPriorOptions");
   std::vector<Transform> kept;
   for (const Transform& T : answers) {
     if (options.max_tilt_deg >= 180.0 || tilt_deg(T) <= options.max_tilt_deg) kept.push_back(T);
