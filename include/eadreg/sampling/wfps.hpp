@@ -4,7 +4,7 @@
 //
 // Semantics (HRegNet's, DESIGN.md §2): every point has an uncertainty σ ≥ 0
 // and a weight w = 1/(σ + 1e-5) divided by the mean weight. The first pick is
-// point 0 of the input (the preprocess stage orders it randomly). Each point
+// point 0 of the input (in the pipeline, the first of its tree's leaf order). Each point
 // keeps d_i = min over picks p of w_i·‖x_i − x_p‖²; the next pick is the point
 // with the largest d_i (lowest index on ties). With equal σ this is plain FPS.
 //
