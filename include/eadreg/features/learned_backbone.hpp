@@ -24,9 +24,9 @@ namespace eadreg {
 
 /// Candidates by plain FPS and their neighbour tables. kNN and FPS are
 /// rotation invariant, so training may rotate whole clouds without
-/// recomputing them (`eadreg dump --dense`). `dense` is taken to be in a
-/// spatial order (the pipeline's, spatially_ordered_tree): any order gives
-/// the same candidates, that one gives them faster.
+/// recomputing them (`eadreg dump --dense`). `tree` holds `dense` in its
+/// order (its indices are dense's); a tree in leaf order (the pipeline's,
+/// spatially_ordered_tree) gives the same candidates faster.
 inline BackboneGraph backbone_graph(const Points3f& dense, const KdTree3f& tree, std::size_t candidates, std::size_t local_k,
                                     std::size_t context_k) {
   if (dense.cols() != tree.size()) {
@@ -43,7 +43,8 @@ inline BackboneGraph backbone_graph(const Points3f& dense, const KdTree3f& tree,
                            std::to_string(candidates) + ") and local_k >= 1");
   }
   BackboneGraph g;
-  g.candidates = weighted_farthest_point_sampling(dense, nullptr, candidates, PointOrder::spatial);
+  g.candidates = weighted_farthest_point_sampling(dense, nullptr, candidates,
+                                                  tree.in_leaf_order() ? PointOrder::spatial : PointOrder::any);
   g.candidate_points.resize(3, static_cast<Eigen::Index>(candidates));
   for (std::size_t i = 0; i < candidates; ++i) g.candidate_points.col(static_cast<Eigen::Index>(i)) = dense.col(g.candidates[i]);
   tree.knn_batch(g.candidate_points, local_k, g.local, g.local_squared_distances);

@@ -34,11 +34,10 @@ struct Preprocessor {
         random_subset_indices(static_cast<std::size_t>(grid.points.cols()), point_count, seed);
     std::vector<std::uint32_t> copies(static_cast<std::size_t>(grid.points.cols()), 0);
     for (const std::uint32_t i : drawn) ++copies[i];
-    out.points.resize(3, static_cast<Eigen::Index>(point_count));
-    Eigen::Index column = 0;
-    for (std::size_t i = 0; i < copies.size(); ++i) {
-      for (std::uint32_t c = 0; c < copies[i]; ++c) out.points.col(column++) = grid.points.col(static_cast<Eigen::Index>(i));
-    }
+    std::vector<std::uint32_t> in_grid_order;  // a counting sort of `drawn`
+    in_grid_order.reserve(drawn.size());
+    for (std::uint32_t i = 0; i < copies.size(); ++i) in_grid_order.insert(in_grid_order.end(), copies[i], i);
+    out.points = grid.points(Eigen::all, in_grid_order);
     return out;
   }
 };

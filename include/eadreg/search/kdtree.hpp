@@ -69,15 +69,13 @@ class KdTree3f {
     // nanoflann's leaves are ranges of vAcc; storing the points in vAcc's
     // order makes vAcc the identity.
     std::vector<std::uint32_t> old_of_new(index_->vAcc.begin(), index_->vAcc.end());
-    const Points3f& old_points = adaptor_->points;
-    Points3f reordered(3, old_points.cols());
-    for (Eigen::Index i = 0; i < reordered.cols(); ++i) {
-      reordered.col(i) = old_points.col(static_cast<Eigen::Index>(old_of_new[static_cast<std::size_t>(i)]));
-    }
-    adaptor_->points = std::move(reordered);
+    adaptor_->points = Points3f(adaptor_->points(Eigen::all, old_of_new));
     std::iota(index_->vAcc.begin(), index_->vAcc.end(), std::uint32_t{0});
+    leaf_order_ = true;
     return old_of_new;
   }
+  /// Whether reorder_by_leaves() has stored the points in leaf order.
+  bool in_leaf_order() const { return leaf_order_; }
 
   /// k nearest neighbours of `query`, nearest first. Fewer than k are
   /// returned only when the tree holds fewer than k points. Throws
@@ -225,6 +223,7 @@ class KdTree3f {
                                                     std::uint32_t>;
   std::unique_ptr<Adaptor> adaptor_;
   std::unique_ptr<Index> index_;
+  bool leaf_order_ = false;
 };
 
 }  // namespace eadreg

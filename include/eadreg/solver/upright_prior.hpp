@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/transform.hpp"
 #include "eadreg/core/types.hpp"
 
 namespace eadreg {
@@ -23,7 +24,7 @@ struct UprightPriorOptions {
 /// The angle (degrees) by which T_target_source tilts the z axis.
 inline double tilt_deg(const Transform& T_target_source) {
   const double cosine = std::clamp(T_target_source(2, 2), -1.0, 1.0);  // z of R e_z
-  return std::acos(cosine) * 180.0 / 3.14159265358979323846;
+  return detail::radians_to_degrees(std::acos(cosine));
 }
 
 /// invalid_argument, naming `what`, unless 0 <= max_tilt_deg <= 180.
