@@ -220,6 +220,27 @@ TEST_CASE("coarse features follow eq. 3-5 channel by channel", "[features]") {
   }
 }
 
+TEST_CASE("coarse features over several blocks of targets and threads keep the maxima of all kept points", "[features][parallel]") {
+  const Eigen::Index D = 16, Ns = 200, Nt = 300;  // three blocks of 128 targets, the last cut short
+  const Points3f sp = random_points(Ns, 21), tp = random_points(Nt, 22);
+  const Descriptors sd = random_descriptors(D, Ns, 23), td = random_descriptors(D, Nt, 24);
+  const Eigen::VectorXf su = random_uncertainties(Ns, 25), tu = random_uncertainties(Nt, 26);
+  const auto sm = random_mask(Ns, 0.9, 27), tm = random_mask(Nt, 0.9, 28);
+  const Candidates c = descriptor_candidates(sd, td, 3, sm, tm);
+  const Eigen::MatrixXf F = coarse_features({sp, sd, su}, {tp, td, tu}, c);
+  CHECK(coarse_features({sp, sd, su}, {tp, td, tu}, c, 3) == F);
+  CHECK_THROWS_AS(coarse_features({sp, sd, su}, {tp, td, tu}, c, 0), invalid_argument);
+  namespace L = feature_layout;
+  const auto kept_s = mask_indices(sm), kept_t = mask_indices(tm);
+  for (Eigen::Index i = 0; i < c.size(); i += 17) {
+    double max_t = -2.0;
+    for (std::uint32_t t : kept_t) max_t = std::max(max_t, cosine(sd.col(kept_s[static_cast<std::size_t>(i)]), td.col(t)));
+    const Eigen::Index col = i * 3;
+    CHECK(F(L::cosine_over_target_max(D), col) ==
+          Approx(F(L::cosine(D), col) / std::max(max_t, static_cast<double>(L::kMaxCosineFloor))).epsilon(1e-4));
+  }
+}
+
 TEST_CASE("coarse features guard zero descriptors and negative cosines", "[features]") {
   const Eigen::Index D = 8;
   const Points3f sp = random_points(6, 1), tp = random_points(5, 2);

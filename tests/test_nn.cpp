@@ -332,6 +332,23 @@ TEST_CASE("nn: CorrespondenceNet rejects bad input at run time", "[nn]") {
   CHECK_THROWS_WITH(net.forward(inf, 3), Catch::Contains("NaN or Inf"));
 }
 
+TEST_CASE("nn: CorrespondenceNet::forward on several OpenMP threads gives one thread's outputs", "[nn][parallel]") {
+  const eadreg::WeightsFile w = make_net("coarse", 20, {32, 32}, {16, 1}, 12);
+  const auto net = eadreg::CorrespondenceNet::from_weights(w, "coarse");
+  std::mt19937_64 rng(3);
+  const Eigen::MatrixXf x = random_matrix(20, 300 * 8, rng);  // blocks of 128 points, the last cut short
+  const eadreg::CorrespondenceOutput one = net.forward(x, 8, 2.0f);
+  const eadreg::CorrespondenceOutput several = net.forward(x, 8, 2.0f, 3);
+  CHECK(one.logits == several.logits);
+  CHECK(one.weights == several.weights);
+  CHECK(one.confidence == several.confidence);
+  // A block's outputs are its points' own: the first 100 points alone give theirs.
+  const eadreg::CorrespondenceOutput head = net.forward(x.leftCols(100 * 8), 8, 2.0f);
+  CHECK(head.logits.isApprox(one.logits.leftCols(100), 1e-6f));
+  CHECK(head.confidence.isApprox(one.confidence.head(100), 1e-6f));
+  CHECK_THROWS_WITH(net.forward(x, 8, 1.0f, 0), Catch::Contains("threads"));
+}
+
 TEST_CASE("nn: one loaded CorrespondenceNet is shared by threads", "[nn]") {
   const eadreg::WeightsFile w = make_net("coarse", 20, {32, 32}, {16, 1}, 11);
   const auto net = eadreg::CorrespondenceNet::from_weights(w, "coarse");

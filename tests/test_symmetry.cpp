@@ -197,6 +197,26 @@ TEST_CASE("symmetry: furniture breaks the symmetry: the right answer is ok, the 
   }
 }
 
+TEST_CASE("symmetry: the alternatives refined on several threads give one thread's result", "[symmetry][parallel]") {
+  const Case c = make_case(Scene::room, true);
+  const eadreg::KdTree3f tree(c.target);
+  eadreg::SymmetryCheckOptions several;
+  several.threads = 3;
+  const eadreg::SymmetryCheckResult a = eadreg::SymmetryCheck{}.check(c.source, c.T_target_source, tree, c.target_normals);
+  const eadreg::SymmetryCheckResult b = eadreg::SymmetryCheck{several}.check(c.source, c.T_target_source, tree, c.target_normals);
+  CHECK(a.ok == b.ok);
+  CHECK(a.margin == b.margin);
+  REQUIRE(a.alternatives.size() == b.alternatives.size());
+  for (std::size_t i = 0; i < a.alternatives.size(); ++i) {
+    CHECK(a.alternatives[i].name == b.alternatives[i].name);
+    CHECK(a.alternatives[i].support == b.alternatives[i].support);
+    CHECK(a.alternatives[i].T_target_source == b.alternatives[i].T_target_source);
+  }
+  several.threads = 0;
+  CHECK_THROWS_AS(eadreg::SymmetryCheck{several}.check(c.source, c.T_target_source, tree, c.target_normals),
+                  eadreg::invalid_argument);
+}
+
 TEST_CASE("symmetry: an answer beside the right one is pointed to the better supported pose next to it", "[symmetry]") {
   // 0.3 m above the truth the floor and ceiling miss the plane gate; the
   // alternatives refine back onto the truth, within the same-pose radius,

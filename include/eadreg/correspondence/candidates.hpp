@@ -58,10 +58,11 @@ inline std::vector<std::uint32_t> all_indices(Eigen::Index n) {
 
 /// Coarse candidates: for every kept source descriptor, the K nearest kept
 /// target descriptors (squared L2, ties to the lower target id). Descriptors
-/// are D x N; masks have one entry per column (true = kept).
+/// are D x N; masks have one entry per column (true = kept); `threads`
+/// OpenMP threads search side by side, with the same result.
 inline Candidates descriptor_candidates(const Descriptors& source_descriptors, const Descriptors& target_descriptors,
                                         std::size_t K, const std::vector<bool>& source_mask,
-                                        const std::vector<bool>& target_mask) {
+                                        const std::vector<bool>& target_mask, int threads = 1) {
   const std::string what = "descriptor_candidates";
   if (source_descriptors.rows() != target_descriptors.rows() || source_descriptors.rows() < 1) {
     throw invalid_argument(what + ": descriptor dimensions differ or are zero (source " +
@@ -90,7 +91,7 @@ inline Candidates descriptor_candidates(const Descriptors& source_descriptors, c
                            std::to_string(c.kept_target_indices.size()) + "] (the kept target points)");
   }
   const KnnResult knn = feature_knn(detail::gather_columns(source_descriptors, c.source_indices),
-                                    detail::gather_columns(target_descriptors, c.kept_target_indices), K);
+                                    detail::gather_columns(target_descriptors, c.kept_target_indices), K, threads);
   // Map positions in the kept subset back to original target ids.
   c.target_indices.resize(knn.indices.rows(), knn.indices.cols());
   for (Eigen::Index i = 0; i < knn.indices.cols(); ++i)

@@ -18,15 +18,23 @@ struct CoarsePrediction {
   Points3f fused_points;      ///< 3 x N' fused counterparts (target frame, eq. 7)
 };
 
+struct CoarsePredictorOptions {
+  /// OpenMP threads for the candidate search, the features and F_c; any count gives the same answer.
+  int threads = 1;
+};
+
 struct CoarsePredictor {
+  CoarsePredictorOptions options{};
+
   /// `source_mask` / `target_mask` come from the outlier filter (eq. 2).
   CoarsePrediction predict(const SuperpointsRef& source, const SuperpointsRef& target,
                            const std::vector<bool>& source_mask, const std::vector<bool>& target_mask,
                            std::size_t K, const CorrespondenceNet& net) const {
     CoarsePrediction p;
-    p.candidates = descriptor_candidates(source.descriptors, target.descriptors, K, source_mask, target_mask);
-    const Eigen::MatrixXf features = coarse_features(source, target, p.candidates);
-    p.net = net.forward(features, static_cast<Eigen::Index>(K));
+    p.candidates =
+        descriptor_candidates(source.descriptors, target.descriptors, K, source_mask, target_mask, options.threads);
+    const Eigen::MatrixXf features = coarse_features(source, target, p.candidates, options.threads);
+    p.net = net.forward(features, static_cast<Eigen::Index>(K), 1.0f, options.threads);
     const Eigen::Index n = p.candidates.size();
     p.source_points.resize(3, n);
     p.fused_points.setZero(3, n);

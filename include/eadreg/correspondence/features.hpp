@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/parallel.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/correspondence/candidates.hpp"
 
@@ -120,9 +121,10 @@ inline Descriptors unit_columns(const Descriptors& d) {
 /// Source xyz are in the source frame, candidate xyz in the target frame
 /// (no alignment exists yet), in metres. The normalising maxima of S run
 /// over all kept sources (candidates.source_indices) and all kept targets
-/// (candidates.kept_target_indices).
+/// (candidates.kept_target_indices). `threads` OpenMP threads share the
+/// cosines, with the same result.
 inline Eigen::MatrixXf coarse_features(const SuperpointsRef& source, const SuperpointsRef& target,
-                                       const Candidates& candidates) {
+                                       const Candidates& candidates, int threads = 1) {
   namespace L = feature_layout;
   const std::string what = "coarse_features";
   detail::require_superpoints(source, what + " (source)");
@@ -157,9 +159,21 @@ inline Eigen::MatrixXf coarse_features(const SuperpointsRef& source, const Super
   // Cosine similarity (eq. 4) between every kept source and kept target.
   const Descriptors src_unit = detail::unit_columns(detail::gather_columns(source.descriptors, candidates.source_indices));
   const Descriptors tgt_unit = detail::unit_columns(detail::gather_columns(target.descriptors, kept_targets));
-  const Eigen::MatrixXf cosines = src_unit.transpose() * tgt_unit;  // N' x M'
-  const Eigen::VectorXf max_over_targets = cosines.rowwise().maxCoeff().cwiseMax(L::kMaxCosineFloor);
-  const Eigen::RowVectorXf max_over_sources = cosines.colwise().maxCoeff().cwiseMax(L::kMaxCosineFloor);
+  // N' x M', in blocks of targets; a maximum is exact in any order.
+  if (threads < 1) throw invalid_argument(what + ": threads must be >= 1, got " + std::to_string(threads));
+  constexpr Eigen::Index kBlock = 128;
+  const Eigen::Index n_kept = src_unit.cols(), m_kept = tgt_unit.cols(), blocks = (m_kept + kBlock - 1) / kBlock;
+  Eigen::MatrixXf cosines(n_kept, m_kept);
+  Eigen::MatrixXf block_max_over_targets(n_kept, blocks);
+  Eigen::RowVectorXf max_over_sources(m_kept);
+  parallel_for(threads, blocks, [&](Eigen::Index b) {
+    const Eigen::Index first = b * kBlock, count = std::min(kBlock, m_kept - first);
+    auto block = cosines.middleCols(first, count);
+    block.noalias() = src_unit.transpose() * tgt_unit.middleCols(first, count);
+    block_max_over_targets.col(b) = block.rowwise().maxCoeff();
+    max_over_sources.segment(first, count) = block.colwise().maxCoeff().cwiseMax(L::kMaxCosineFloor);
+  });
+  const Eigen::VectorXf max_over_targets = block_max_over_targets.rowwise().maxCoeff().cwiseMax(L::kMaxCosineFloor);
   for (Eigen::Index i = 0; i < N; ++i) {
     for (Eigen::Index k = 0; k < K; ++k) {
       const Eigen::Index t = kept_position[candidates.target_indices(k, i)], col = i * K + k;

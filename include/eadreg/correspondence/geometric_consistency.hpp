@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/parallel.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/solver/weighted_kabsch.hpp"
 
@@ -39,6 +40,7 @@ struct SpectralConsistencyOptions {
   int power_iterations = 20;
   float inlier_distance = 1.2f;    ///< metres; residual gate when re-collecting inliers
   int min_inliers = 4;
+  int threads = 1;  ///< OpenMP threads for the pair scores and the clique seeds; any count gives the same answer
 };
 
 /// Spectral seeding (leading eigenvector of the compatibility matrix) plus a
@@ -85,16 +87,21 @@ class SpectralConsistency {
     order.resize(static_cast<std::size_t>(m));
 
     const float tol2 = options.distance_tolerance * options.distance_tolerance;
+    if (options.threads < 1) throw invalid_argument("SpectralConsistency: threads must be >= 1");
     Eigen::MatrixXf compat = Eigen::MatrixXf::Zero(m, m);
-    for (int a = 0; a < m; ++a) {
-      for (int b = a + 1; b < m; ++b) {
-        const float ds = (c.source.col(order[a]) - c.source.col(order[b])).norm();
-        const float dt = (c.target.col(order[a]) - c.target.col(order[b])).norm();
-        const float e = ds - dt;
-        const float v = std::max(0.0f, 1.0f - e * e / tol2);
-        compat(a, b) = compat(b, a) = v;
+    constexpr int kRows = 32;  // rows per item
+    parallel_for(options.threads, (m + kRows - 1) / kRows, [&](std::ptrdiff_t item) {
+      const int last = std::min(m, static_cast<int>(item + 1) * kRows);
+      for (int a = static_cast<int>(item) * kRows; a < last; ++a) {
+        for (int b = a + 1; b < m; ++b) {
+          const float ds = (c.source.col(order[a]) - c.source.col(order[b])).norm();
+          const float dt = (c.target.col(order[a]) - c.target.col(order[b])).norm();
+          const float e = ds - dt;
+          const float v = std::max(0.0f, 1.0f - e * e / tol2);
+          compat(a, b) = compat(b, a) = v;
+        }
       }
-    }
+    });
     const float gate2 = options.inlier_distance * options.inlier_distance;
     Eigen::VectorXf active = Eigen::VectorXf::Ones(m);  // 1 for candidates no answer explains yet
     while (static_cast<int>(found.size()) < count) {
@@ -155,10 +162,10 @@ class SpectralConsistency {
     for (Eigen::Index i = 0; i < n_active; ++i) v(by_eigen[static_cast<std::size_t>(i)]) = v_active(i);
     std::stable_sort(by_eigen.begin(), by_eigen.end(), [&](int a, int b) { return v(a) > v(b); });
 
-    std::vector<int> best;
     const int seeds = std::min(options.seeds, static_cast<int>(by_eigen.size()));
-    std::vector<int> clique;
-    for (int s = 0; s < seeds; ++s) {
+    std::vector<std::vector<int>> cliques(static_cast<std::size_t>(seeds));
+    parallel_for(options.threads, seeds, [&](std::ptrdiff_t s) {
+      std::vector<int>& clique = cliques[static_cast<std::size_t>(s)];
       clique.assign(1, by_eigen[static_cast<std::size_t>(s)]);
       for (int cand : by_eigen) {
         if (cand == clique.front()) continue;
@@ -171,7 +178,10 @@ class SpectralConsistency {
         }
         if (agrees) clique.push_back(cand);
       }
-      if (clique.size() > best.size()) best = clique;
+    });
+    std::vector<int> best;  // the first of the largest
+    for (std::vector<int>& clique : cliques) {
+      if (clique.size() > best.size()) best = std::move(clique);
     }
     return best;
   }

@@ -51,6 +51,7 @@ struct FineStepSettings {
   int time_embedding_dim = 16;
   float logit_scale = 1.0f;
   FineState state = FineState::denoised;
+  int threads = 1;  ///< OpenMP threads for F_f; any count gives the same answer
 };
 
 /// One fine level of Algorithm 1. `target_tree` indexes target.points.
@@ -103,7 +104,7 @@ class AutoregressiveDdimRefiner {
       }
       input.middleRows(1, E) = sinusoidal_time_embedding(t, E).replicate(1, N * K);
       input.bottomRows(features.rows()) = features;
-      const CorrespondenceOutput out = denoiser.forward(input, K, settings.logit_scale);
+      const CorrespondenceOutput out = denoiser.forward(input, K, settings.logit_scale, settings.threads);
       Points3f fused = Points3f::Zero(3, N);
       for (Eigen::Index i = 0; i < N; ++i)
         for (Eigen::Index k = 0; k < K; ++k) fused.col(i) += out.weights(k, i) * target.points.col(candidates.target_indices(k, i));

@@ -20,6 +20,7 @@
 #include <Eigen/Core>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/parallel.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/core/validate.hpp"
 #include "eadreg/gmm/em_fitter.hpp"
@@ -181,6 +182,7 @@ class BgmmFilter {
   GmmEmFitter fitter;  ///< J = 8 by default (the paper)
   int k = 3;           ///< top-k of eq. 2 (not given in the paper; tune it, docs/gmm.md)
   Distance distance;
+  int threads = 1;     ///< OpenMP threads: the two clouds are fitted side by side (the same fits)
 
   /// Fits both clouds and filters. `T_target_source` is an optional prior
   /// applied to the source mixture before matching (identity = eq. 2 as written).
@@ -188,7 +190,10 @@ class BgmmFilter {
                              const Transform& T_target_source = Transform::Identity()) const {
     require_finite_cloud(source, 1, "BgmmFilter::filter (source)");
     require_finite_cloud(target, 1, "BgmmFilter::filter (target)");
-    return filter_fits(fitter.fit(source), fitter.fit(target), T_target_source);
+    const Points3f* clouds[2] = {&source, &target};
+    GmmFit fits[2];
+    parallel_for(threads, 2, [&](std::ptrdiff_t c) { fits[c] = fitter.fit(*clouds[c]); });
+    return filter_fits(std::move(fits[0]), std::move(fits[1]), T_target_source);
   }
 
   /// Filters mixtures the caller already fitted (labels give the masks).

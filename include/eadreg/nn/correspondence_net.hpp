@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/parallel.hpp"
 #include "eadreg/nn/layers.hpp"
 #include "eadreg/nn/weights_file.hpp"
 
@@ -121,10 +122,13 @@ class CorrespondenceNet {
   /// Runs the network on X (C x N*K, column i*K + k = candidate k of point i).
   /// The softmax sees logit_scale * logits (a sharpening the training may
   /// use, e.g. the file's `fine_logit_scale`); `logits` are returned unscaled.
+  /// The points are run in blocks of kBlockPoints, on `threads` OpenMP
+  /// threads; every point's output is the same for any thread count.
   /// invalid_argument when the channel count is wrong, K < 1, the column
-  /// count is not a positive multiple of K, X has NaN/Inf, or the scale is
-  /// not finite and > 0.
-  CorrespondenceOutput forward(const Eigen::MatrixXf& input, Eigen::Index k, float logit_scale = 1.0f) const {
+  /// count is not a positive multiple of K, X has NaN/Inf, the scale is not
+  /// finite and > 0, or threads < 1.
+  CorrespondenceOutput forward(const Eigen::MatrixXf& input, Eigen::Index k, float logit_scale = 1.0f,
+                               int threads = 1) const {
     const std::string who = "CorrespondenceNet '" + prefix_ + "'";
     if (input.rows() != input_channels()) {
       throw invalid_argument(who + ": input has " + std::to_string(input.rows()) + " channels, the network expects " +
@@ -140,8 +144,30 @@ class CorrespondenceNet {
     if (!(logit_scale > 0.0f) || !std::isfinite(logit_scale)) {
       throw invalid_argument(who + ": logit scale must be finite and > 0, got " + std::to_string(logit_scale));
     }
+    if (threads < 1) throw invalid_argument(who + ": threads must be >= 1, got " + std::to_string(threads));
     const Eigen::Index n = input.cols() / k;
+    CorrespondenceOutput out;
+    out.logits.resize(k, n);
+    out.weights.resize(k, n);
+    out.confidence.resize(n);
+    const Eigen::Index blocks = (n + kBlockPoints - 1) / kBlockPoints;
+    parallel_for(threads, blocks, [&](Eigen::Index b) {
+      const Eigen::Index first = b * kBlockPoints, count = std::min(kBlockPoints, n - first);
+      forward_block(input.middleCols(first * k, count * k), k, logit_scale, out, first);
+    });
+    return out;
+  }
 
+ private:
+  /// Points per block, the threads' unit of work: a block's activations
+  /// (64 x 1024 floats at K = 8) also stay in the core's cache.
+  static constexpr Eigen::Index kBlockPoints = 128;
+
+  /// forward() on the points [first, first + columns / k) of the output.
+  template <class Input>
+  void forward_block(const Eigen::MatrixBase<Input>& input, Eigen::Index k, float logit_scale, CorrespondenceOutput& out,
+                     Eigen::Index first) const {
+    const Eigen::Index n = input.cols() / k;
     // Trunk: ping-pong between two buffers local to this call.
     Eigen::MatrixXf features, scratch;
     trunk_.front().forward_into(input, features);
@@ -152,10 +178,12 @@ class CorrespondenceNet {
       features.swap(scratch);
     }
 
-    CorrespondenceOutput out;
     const Eigen::RowVectorXf logit_row = (logit_.weight() * features).array() + logit_.bias()[0];
-    out.logits = Eigen::Map<const Eigen::MatrixXf>(logit_row.data(), k, n);  // column i*K+k -> (k, i)
-    out.weights = softmax_columns(logit_scale == 1.0f ? out.logits : Eigen::MatrixXf(logit_scale * out.logits));
+    const Eigen::Map<const Eigen::MatrixXf> logits(logit_row.data(), k, n);  // column i*K+k -> (k, i)
+    const Eigen::MatrixXf weights = softmax_columns(logit_scale == 1.0f ? Eigen::MatrixXf(logits)
+                                                                        : Eigen::MatrixXf(logit_scale * logits));
+    out.logits.middleCols(first, n) = logits;
+    out.weights.middleCols(first, n) = weights;
 
     // fused_i = sum_k w_ik H_ik: the columns of candidate k are every K-th
     // column of H, a strided view.
@@ -164,7 +192,7 @@ class CorrespondenceNet {
     for (Eigen::Index c = 0; c < k; ++c) {
       const Eigen::Map<const Eigen::MatrixXf, 0, Eigen::OuterStride<>> candidate(features.data() + c * h, h, n,
                                                                                 Eigen::OuterStride<>(k * h));
-      fused.noalias() += candidate * out.weights.row(c).asDiagonal();
+      fused.noalias() += candidate * weights.row(c).asDiagonal();
     }
 
     Eigen::MatrixXf hidden = fused;
@@ -173,11 +201,9 @@ class CorrespondenceNet {
       if (i + 1 < confidence_.size()) relu_inplace(scratch);
       hidden.swap(scratch);
     }
-    out.confidence = sigmoid(hidden.array()).matrix().transpose();
-    return out;
+    out.confidence.segment(first, n) = sigmoid(hidden.array()).matrix().transpose();
   }
 
- private:
   std::string prefix_;
   std::vector<Linear> trunk_;
   Linear logit_;

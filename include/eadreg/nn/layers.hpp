@@ -55,8 +55,10 @@ class Linear {
     forward_into(input, output);
     return output;
   }
-  /// As forward(), writing into `output` (resized; reuses its storage).
-  void forward_into(const Eigen::MatrixXf& input, Eigen::MatrixXf& output) const {
+  /// As forward(), writing into `output` (resized; reuses its storage);
+  /// `input` may be a block of columns of a larger matrix.
+  template <class Input>
+  void forward_into(const Eigen::MatrixBase<Input>& input, Eigen::MatrixXf& output) const {
     if (input.rows() != in_features()) {
       throw invalid_argument("Linear: input has " + std::to_string(input.rows()) + " channels, layer expects " +
                              std::to_string(in_features()));

@@ -17,6 +17,7 @@
 #include <utility>
 #include <vector>
 
+#include "eadreg/core/parallel.hpp"
 #include "eadreg/core/error.hpp"
 #include "eadreg/core/point_traits.hpp"
 #include "eadreg/core/types.hpp"
@@ -164,7 +165,10 @@ struct PipelineOptions {
   /// The final check when the dense refinement is off (solver/superpoint_verifier.hpp).
   SuperpointVerifierOptions superpoint_check{};
   std::uint64_t seed = 0;  ///< subsets and the DDIM noise
-  int threads = 1;         ///< > 1 with OpenMP: the two clouds, and the refinement normals, in parallel; same result
+  /// > 1 with OpenMP: the two clouds side by side, then within the stages
+  /// (F_c and F_f, the candidate search, the refinement and its checks);
+  /// the same result for any count.
+  int threads = 1;
 };
 
 // LevelFeatures, CloudFeatures and Frame: pipeline/frame.hpp.
@@ -192,6 +196,26 @@ template <class T, class = void>
 struct has_bind : std::false_type {};
 template <class T>
 struct has_bind<T, std::void_t<decltype(std::declval<T&>().bind(std::declval<const WeightsFile&>()))>> : std::true_type {};
+/// Policies with an OpenMP thread count in their options (PointToPlaneIcp)
+/// or as a member (BgmmFilter).
+template <class T, class = void>
+struct has_threads_option : std::false_type {};
+template <class T>
+struct has_threads_option<T, std::void_t<decltype(std::declval<T&>().options.threads)>> : std::true_type {};
+template <class T, class = void>
+struct has_threads_member : std::false_type {};
+template <class T>
+struct has_threads_member<T, std::void_t<decltype(std::declval<T&>().threads)>> : std::true_type {};
+
+/// A copy of `policy` that runs on `threads` threads, where it can.
+template <class Policy>
+Policy with_threads(const Policy& policy, int threads) {
+  Policy copy = policy;
+  if constexpr (has_threads_option<Policy>::value) copy.options.threads = threads;
+  if constexpr (has_threads_member<Policy>::value) copy.threads = threads;
+  return copy;
+}
+
 template <class T, class = void>
 struct has_compute_levels : std::false_type {};
 template <class T>
@@ -747,7 +771,7 @@ class Pipeline {
     std::vector<bool> source_mask(static_cast<std::size_t>(sc.points.cols()), true);
     std::vector<bool> target_mask(static_cast<std::size_t>(tc.points.cols()), true);
     if (options.gmm.enabled) {
-      OutlierFilter filter = outlier_filter;
+      OutlierFilter filter = detail::with_threads(outlier_filter, options.threads);
       if constexpr (detail::has_gmm_fitter<OutlierFilter>::value) filter.fitter.options.components = options.gmm.components;
       OutlierFilterResult kept = filter.filter(sc.points, tc.points);
       source_mask = std::move(kept.source_mask);
@@ -811,13 +835,13 @@ class Pipeline {
     const LevelFeatures& tc = tgt.levels.front();
     RegistrationResult r = base;
     r.coarse_k = coarse_k;
-    const CoarsePrediction coarse = predictor.predict(sc.ref(), tc.ref(), source_mask, target_mask,
+    const CoarsePrediction coarse = detail::with_threads(predictor, options.threads).predict(sc.ref(), tc.ref(), source_mask, target_mask,
                                                       static_cast<std::size_t>(coarse_k), model_->coarse());
     r.coarse_confidence = coarse.net.confidence.mean();
     std::vector<Transform> coarse_answers;
     if (options.coarse.use_consistency) {
-      const std::vector<ConsistencyResult> found =
-          consistency.hypotheses(candidate_correspondences(coarse, tc), options.coarse.cliques);
+      const std::vector<ConsistencyResult> found = detail::with_threads(consistency, options.threads)
+                                                       .hypotheses(candidate_correspondences(coarse, tc), options.coarse.cliques);
       for (const ConsistencyResult& h : found) {
         if (h.inliers >= options.coarse.min_consistent) coarse_answers.push_back(h.T_target_source);
       }
@@ -875,6 +899,7 @@ class Pipeline {
       settings.time_embedding_dim = h.time_embedding_dim;
       settings.logit_scale = static_cast<float>(h.fine_logit_scale);
       settings.state = options.fine.state;
+      settings.threads = options.threads;
       std::mt19937_64 rng(options.seed);
       for (std::size_t l = 1; l < src.levels.size(); ++l) {
         const KdTree3f target_tree(tgt.levels[l].points);
@@ -907,6 +932,7 @@ class Pipeline {
     check.symmetry.shifts_below_std_m =
         scale < 1.0 ? std::numeric_limits<double>::infinity() : check.symmetry.shifts_below_std_m / scale;
     check.support_gate_m /= scale;
+    check.symmetry.threads = options.threads;
     return check;
   }
 
@@ -941,13 +967,14 @@ class Pipeline {
     }
     // Dense refinement on the preprocessed clouds (default preset only), then its verifier.
     const DenseVerifier verifier{scaled_check(tgt.scale)};
+    const DenseRefiner refiner = detail::with_threads(dense_refiner, options.threads);
     PointToPlaneIcpResult icp =
-        dense_refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, r.T_target_source);
+        refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, r.T_target_source);
     DenseCheck check = verifier.check(icp, *src.dense_tree, tgt.refinement_tree(), tgt.refinement_normals, tgt.weak_direction);
     // A better supported pose next to the answer: the refinement stopped in a
     // local minimum; it starts again from there (docs/result.md).
     for (int restart = 0; restart < options.dense.local_minimum_restarts && check.T_better_nearby; ++restart) {
-      icp = dense_refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, *check.T_better_nearby);
+      icp = refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, *check.T_better_nearby);
       check = verifier.check(icp, *src.dense_tree, tgt.refinement_tree(), tgt.refinement_normals, tgt.weak_direction);
     }
     dense_ms += detail::elapsed_ms(t);
@@ -972,12 +999,12 @@ class Pipeline {
   /// support; stable, so ties keep the clique order.
   void rank_by_support(std::vector<Transform>& answers, const Points3f& source_superpoints,
                        const CloudFeatures& tgt) const {
-    std::vector<std::pair<double, double>> key;
-    for (const Transform& T : answers) {
-      const AnswerSupport s = answer_support(source_superpoints, T, tgt.refinement_tree(), tgt.refinement_normals,
-                                             tgt.weak_direction, options.coarse.support_gate_m);
-      key.emplace_back(s.structure * s.weak_direction, s.structure);
-    }
+    std::vector<std::pair<double, double>> key(answers.size());
+    parallel_for(options.threads, static_cast<std::ptrdiff_t>(answers.size()), [&](std::ptrdiff_t h) {
+      const AnswerSupport s = answer_support(source_superpoints, answers[static_cast<std::size_t>(h)], tgt.refinement_tree(),
+                                             tgt.refinement_normals, tgt.weak_direction, options.coarse.support_gate_m);
+      key[static_cast<std::size_t>(h)] = {s.structure * s.weak_direction, s.structure};
+    });
     std::vector<std::size_t> order(answers.size());
     std::iota(order.begin(), order.end(), std::size_t{0});
     std::stable_sort(order.begin(), order.end(), [&key](std::size_t a, std::size_t b) { return key[a] > key[b]; });

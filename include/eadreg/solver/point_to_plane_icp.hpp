@@ -13,6 +13,7 @@
 #include <Eigen/SVD>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/parallel.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/search/kdtree.hpp"
 
@@ -32,6 +33,9 @@ struct PointToPlaneIcpOptions {
   /// all). The last iteration uses every point, so the ratios, the
   /// degeneracy test and the information describe the whole cloud.
   int max_source_points = 4096;
+  /// OpenMP threads for the correspondence search. The sums are taken over
+  /// fixed blocks of points in a fixed order, so any count gives the same answer.
+  int threads = 1;
   /// Smallest eigenvalue of the normalised 6x6 information matrix below which
   /// the problem is called degenerate (a plane, a tunnel).
   double degeneracy_eigenvalue = 1e-3;
@@ -88,6 +92,7 @@ class PointToPlaneIcp {
                              std::to_string(target_tree.size()) + " target points");
     }
     if (!T_target_source_initial.allFinite()) throw invalid_argument("PointToPlaneIcp: initial transform is not finite");
+    if (options.threads < 1) throw invalid_argument("PointToPlaneIcp: threads must be >= 1");
     const Points3d source_d = source.cast<double>();
     const Points3f& target = target_tree.points();
     PointToPlaneIcpResult result;
@@ -104,68 +109,30 @@ class PointToPlaneIcp {
                                                     1.0 / (iterations - 1))
                                          : 1.0;
     double gate = options.max_correspondence_distance;
-    Eigen::Matrix<double, 6, 6> H;
     const Eigen::Index n_source = source_d.cols();
     const Eigen::Index subset_stride =
         options.max_source_points > 0 ? std::max<Eigen::Index>(1, n_source / options.max_source_points) : 1;
     // Each point's match of the previous iteration: its distance bounds the
     // next search from the start, which finds the same nearest point with
     // fewer subtrees visited.
-    constexpr std::uint32_t kNoMatch = std::numeric_limits<std::uint32_t>::max();
     std::vector<std::uint32_t> previous_match(static_cast<std::size_t>(n_source), kNoMatch);
     bool last = false;
     for (int it = 0; it < iterations; ++it) {
       last = last || it == iterations - 1 || subset_stride == 1;
       const Eigen::Index stride = last ? 1 : subset_stride;
-      Eigen::Index visited = 0;
-      H.setZero();
-      Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
       const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
       const Eigen::Vector3d t = T.topRightCorner<3, 1>();
-      int count = 0, inliers = 0, structure = 0;
-      double squared_sum = 0.0, weighted_squared_sum = 0.0;
-      const float gate2 = static_cast<float>(gate * gate);
-      for (Eigen::Index i = 0; i < n_source; i += stride) {
-        ++visited;
-        const Eigen::Vector3d p = R * source_d.col(i) + t;
-        const Eigen::Vector3f p_f = p.cast<float>();
-        std::uint32_t& match = previous_match[static_cast<std::size_t>(i)];
-        float bound2 = gate2;
-        if (match != kNoMatch) {
-          // The margin keeps the previous match inside the bound whatever the
-          // rounding of the tree's own distance.
-          const float d2 = (target.col(match) - p_f).squaredNorm() * (1.0f + 1e-5f) + 1e-12f;
-          bound2 = std::min(bound2, d2);
-        }
-        const auto found = target_tree.nearest_within(p_f, bound2);
-        if (!found) {
-          match = kNoMatch;
-          continue;
-        }
-        const std::uint32_t j = found->first;
-        match = j;
-        const Eigen::Vector3d q = target.col(j).cast<double>();
-        ++inliers;
-        if (!has_plane(target_normals.col(j))) continue;
-        const Eigen::Vector3d n = target_normals.col(j).cast<double>();
-        const double r = n.dot(p - q);
-        // Jacobian of n.(exp(w) p + dt - q) at w = 0: [p x n, n].
-        Eigen::Matrix<double, 6, 1> J;
-        J.head<3>() = p.cross(n);
-        J.tail<3>() = n;
-        const double w = std::abs(r) <= options.huber_delta ? 1.0 : options.huber_delta / std::abs(r);
-        H.noalias() += w * J * J.transpose();
-        g.noalias() += w * J * r;
-        squared_sum += r * r;
-        weighted_squared_sum += w * r * r;
-        ++count;
-        if (std::abs(n.z()) < options.structure_max_normal_z) ++structure;
-      }
+      const Sums sums = accumulate(source_d, stride, R, t, target_tree, target_normals, gate, previous_match);
+      const Eigen::Matrix<double, 6, 6>& H = sums.H;
+      const Eigen::Matrix<double, 6, 1>& g = sums.g;
+      const int count = sums.count;
+      const double weighted_squared_sum = sums.weighted_squared;
+      const auto visited = static_cast<double>(sums.visited);
       result.iterations = it + 1;
       result.correspondences = count;
-      result.inlier_ratio = static_cast<double>(inliers) / static_cast<double>(visited);
-      result.structure_ratio = static_cast<double>(structure) / static_cast<double>(visited);
-      result.rmse = count > 0 ? std::sqrt(squared_sum / count) : 0.0;
+      result.inlier_ratio = static_cast<double>(sums.inliers) / visited;
+      result.structure_ratio = static_cast<double>(sums.structure) / visited;
+      result.rmse = count > 0 ? std::sqrt(sums.squared / count) : 0.0;
       if (count < 6) {
         result.degenerate = true;
         result.information.setZero();
@@ -206,6 +173,91 @@ class PointToPlaneIcp {
     }
     result.T_target_source = T;
     return result;
+  }
+
+ private:
+  static constexpr std::uint32_t kNoMatch = std::numeric_limits<std::uint32_t>::max();
+  /// Points per block of the sums: the order of the additions is fixed.
+  static constexpr Eigen::Index kBlock = 1024;
+
+  /// One iteration's Gauss-Newton sums and counts.
+  struct Sums {
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+    Eigen::Index visited = 0;
+    int count = 0, inliers = 0, structure = 0;
+    double squared = 0.0, weighted_squared = 0.0;
+    void add(const Sums& o) {
+      H += o.H;
+      g += o.g;
+      visited += o.visited;
+      count += o.count;
+      inliers += o.inliers;
+      structure += o.structure;
+      squared += o.squared;
+      weighted_squared += o.weighted_squared;
+    }
+  };
+
+  /// The sums over every `stride`-th source point warped by (R, t), each
+  /// matched to its nearest target within `gate`; blocks of kBlock points
+  /// are summed on their own, then in order.
+  Sums accumulate(const Points3d& source, Eigen::Index stride, const Eigen::Matrix3d& R, const Eigen::Vector3d& t,
+                  const KdTree3f& target_tree, const Points3f& target_normals, double gate,
+                  std::vector<std::uint32_t>& previous_match) const {
+    const Points3f& target = target_tree.points();
+    const Eigen::Index visits = (source.cols() + stride - 1) / stride;
+    const Eigen::Index blocks = (visits + kBlock - 1) / kBlock;
+    std::vector<Sums> block_sums(static_cast<std::size_t>(blocks));
+    const float gate2 = static_cast<float>(gate * gate);
+    const double huber = options.huber_delta;
+    const double structure_max_normal_z = options.structure_max_normal_z;
+    // By value what every point reads, so that no store makes it reload.
+    parallel_for(options.threads, blocks, [&, R, t, gate2, huber, structure_max_normal_z](Eigen::Index b) {
+      Sums s;
+      const Eigen::Index end = std::min(visits, (b + 1) * kBlock);
+      for (Eigen::Index v = b * kBlock; v < end; ++v) {
+        const Eigen::Index i = v * stride;
+        ++s.visited;
+        const Eigen::Vector3d p = R * source.col(i) + t;
+        const Eigen::Vector3f p_f = p.cast<float>();
+        std::uint32_t& match = previous_match[static_cast<std::size_t>(i)];
+        float bound2 = gate2;
+        if (match != kNoMatch) {
+          // The margin keeps the previous match inside the bound whatever the
+          // rounding of the tree's own distance.
+          const float d2 = (target.col(match) - p_f).squaredNorm() * (1.0f + 1e-5f) + 1e-12f;
+          bound2 = std::min(bound2, d2);
+        }
+        const auto found = target_tree.nearest_within(p_f, bound2);
+        if (!found) {
+          match = kNoMatch;
+          continue;
+        }
+        const std::uint32_t j = found->first;
+        match = j;
+        ++s.inliers;
+        if (!has_plane(target_normals.col(j))) continue;
+        const Eigen::Vector3d q = target.col(j).cast<double>();
+        const Eigen::Vector3d n = target_normals.col(j).cast<double>();
+        const double r = n.dot(p - q);
+        // Jacobian of n.(exp(w) p + dt - q) at w = 0: [p x n, n].
+        Eigen::Matrix<double, 6, 1> J;
+        J.head<3>() = p.cross(n);
+        J.tail<3>() = n;
+        const double w = std::abs(r) <= huber ? 1.0 : huber / std::abs(r);
+        s.H.noalias() += w * J * J.transpose();
+        s.g.noalias() += w * J * r;
+        s.squared += r * r;
+        s.weighted_squared += w * r * r;
+        ++s.count;
+        if (std::abs(n.z()) < structure_max_normal_z) ++s.structure;
+      }
+      block_sums[static_cast<std::size_t>(b)] = s;
+    });
+    Sums total;
+    for (const Sums& s : block_sums) total.add(s);
+    return total;
   }
 };
 

@@ -29,6 +29,7 @@
 #include <Eigen/Geometry>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/parallel.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/sampling/stride_subset.hpp"
 #include "eadreg/search/kdtree.hpp"
@@ -76,6 +77,9 @@ struct SymmetryCheckOptions {
   /// only (docs/result.md). Empty: none.
   std::vector<double> street_shifts_m = {1.0, 2.0};
   double street_shift_margin = 0.0;
+  /// OpenMP threads: the alternatives are refined and scored side by side;
+  /// any count gives the same result.
+  int threads = 1;
 };
 
 /// One symmetric alternative and its support after the brief refinement.
@@ -216,19 +220,20 @@ class SymmetryCheck {
       shifted.topRightCorner<3, 1>() = shift.offset;
       moves.emplace_back(shift.name, shifted);
     }
-    for (std::size_t m = 0; m < moves.size(); ++m) {
-      const auto& move = moves[m];
-      SymmetryAlternative alt;
+    result.alternatives.resize(moves.size());
+    parallel_for(options.threads, static_cast<std::ptrdiff_t>(moves.size()), [&](std::ptrdiff_t m) {
+      const auto& move = moves[static_cast<std::size_t>(m)];
+      SymmetryAlternative& alt = result.alternatives[static_cast<std::size_t>(m)];
       alt.name = move.first;
-      alt.required_margin = m >= turn_count && !room ? options.street_shift_margin : options.min_support_margin;
+      alt.required_margin =
+          static_cast<std::size_t>(m) >= turn_count && !room ? options.street_shift_margin : options.min_support_margin;
       alt.T_target_source = move.second * T_target_source;
       if (options.refine_iterations > 0) {
         alt.T_target_source = icp.refine(refine_sample, target_tree, target_normals, alt.T_target_source).T_target_source;
       }
       alt.support = support(sample, alt.T_target_source, target_tree, target_normals, up);
       alt.same_as_answer = same_pose(alt.T_target_source, T_target_source);
-      result.alternatives.push_back(alt);
-    }
+    });
     int failed = -1;  // the best supported alternative within its margin
     double failed_support = 0.0;
     for (std::size_t a = 0; a < result.alternatives.size(); ++a) {
@@ -285,6 +290,7 @@ class SymmetryCheck {
     if (!(o.max_normal_vertical > 0.0 && o.max_normal_vertical <= 1.0)) {
       throw invalid_argument("SymmetryCheckOptions: max_normal_vertical must be in (0, 1]");
     }
+    if (o.threads < 1) throw invalid_argument("SymmetryCheckOptions: threads must be >= 1");
     if (o.refine_iterations < 0) throw invalid_argument("SymmetryCheckOptions: refine_iterations must be >= 0");
     if (!(o.refine_start_gate_m > 0.0) || !(o.refine_final_gate_m > 0.0) || o.refine_final_gate_m > o.refine_start_gate_m) {
       throw invalid_argument("SymmetryCheckOptions: need 0 < refine_final_gate_m <= refine_start_gate_m");
