@@ -7,7 +7,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <exception>
 #include <limits>
 #include <memory>
 #include <numeric>
@@ -17,8 +16,8 @@
 #include <utility>
 #include <vector>
 
-#include "eadreg/core/parallel.hpp"
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/parallel.hpp"
 #include "eadreg/core/point_traits.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/core/validate.hpp"
@@ -491,33 +490,17 @@ class Pipeline {
     Points3f* raw[2] = {&source_points, &target_points};
     // One scale for both clouds, from the smaller scene (input.scale).
     Eigen::Vector3d stds[2];
-#if defined(_OPENMP)
-#pragma omp parallel for num_threads(options.threads > 1 ? 2 : 1) schedule(static)
-#endif
-    for (int c = 0; c < 2; ++c) stds[c] = principal_stds(*raw[c]);
+    parallel_for(options.threads, 2, [&](std::ptrdiff_t c) { stds[c] = principal_stds(*raw[c]); });
     const double scale = scene_scale(std::min(stds[0](2), stds[1](2)), options.input.scale);
     if (scale != 1.0) {
       for (Points3f* points : raw) *points /= static_cast<float>(scale);
     }
     Frame frames[2];
     // One subset seed for both clouds: the same input gives the same subset.
-    // An exception must not leave an OpenMP region (std::terminate): each is
-    // kept and the first rethrown after it.
-    std::exception_ptr failed[2];
-#if defined(_OPENMP)
-#pragma omp parallel for num_threads(options.threads > 1 ? 2 : 1) schedule(static)
-#endif
-    for (int c = 0; c < 2; ++c) {
-      try {
-        frames[c] = describe_local(*raw[c], offset, scale, stds[c]);
-        ensure_levels(frames[c]);
-      } catch (...) {
-        failed[c] = std::current_exception();
-      }
-    }
-    for (const std::exception_ptr& e : failed) {
-      if (e) std::rethrow_exception(e);
-    }
+    parallel_for(options.threads, 2, [&](std::ptrdiff_t c) {
+      frames[c] = describe_local(*raw[c], offset, scale, stds[c]);
+      ensure_levels(frames[c]);
+    });
     RegistrationResult r = register_frames_impl(frames[0], frames[1], nullptr);
     r.total_ms = detail::elapsed_ms(start);
     return r;
@@ -778,8 +761,12 @@ class Pipeline {
       target_mask = std::move(kept.target_mask);
     }
     if (options.gmm.mask_ground) {
-      const std::vector<bool> source_ground = coarse_ground(src, descriptor.normals, options.gmm.ground);
-      const std::vector<bool> target_ground = coarse_ground(tgt, descriptor.normals, options.gmm.ground);
+      std::vector<bool> ground[2];
+      parallel_for(options.threads, 2, [&](std::ptrdiff_t c) {
+        ground[c] = coarse_ground(c == 0 ? src : tgt, descriptor.normals, options.gmm.ground);
+      });
+      const std::vector<bool>& source_ground = ground[0];
+      const std::vector<bool>& target_ground = ground[1];
       r.source_ground = count(source_ground);
       r.target_ground = count(target_ground);
       for (std::size_t i = 0; i < source_mask.size(); ++i) source_mask[i] = source_mask[i] && !source_ground[i];
