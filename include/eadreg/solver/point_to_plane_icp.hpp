@@ -210,10 +210,7 @@ class PointToPlaneIcp {
     const Eigen::Index blocks = (visits + kBlock - 1) / kBlock;
     std::vector<Sums> block_sums(static_cast<std::size_t>(blocks));
     const float gate2 = static_cast<float>(gate * gate);
-    const double huber = options.huber_delta;
-    const double structure_max_normal_z = options.structure_max_normal_z;
-    // By value what every point reads, so that no store makes it reload.
-    parallel_for(options.threads, blocks, [&, R, t, gate2, huber, structure_max_normal_z](Eigen::Index b) {
+    parallel_for(options.threads, blocks, [&](Eigen::Index b) {
       Sums s;
       const Eigen::Index end = std::min(visits, (b + 1) * kBlock);
       for (Eigen::Index v = b * kBlock; v < end; ++v) {
@@ -245,13 +242,13 @@ class PointToPlaneIcp {
         Eigen::Matrix<double, 6, 1> J;
         J.head<3>() = p.cross(n);
         J.tail<3>() = n;
-        const double w = std::abs(r) <= huber ? 1.0 : huber / std::abs(r);
+        const double w = std::abs(r) <= options.huber_delta ? 1.0 : options.huber_delta / std::abs(r);
         s.H.noalias() += w * J * J.transpose();
         s.g.noalias() += w * J * r;
         s.squared += r * r;
         s.weighted_squared += w * r * r;
         ++s.count;
-        if (std::abs(n.z()) < structure_max_normal_z) ++s.structure;
+        if (std::abs(n.z()) < options.structure_max_normal_z) ++s.structure;
       }
       block_sums[static_cast<std::size_t>(b)] = s;
     });
