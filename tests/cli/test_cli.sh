@@ -333,6 +333,17 @@ assert isinstance(doc["stage_ms"], dict) and doc["stage_ms"], "stage_ms"
 assert (rc == 0) == (doc["status"] == "ok") and rc in (0, 1), f"exit code {rc} with status {doc['status']}"
 EOF
 
+# --- threads: the CLI is built with OpenMP; any count gives one thread's answer
+checks=$((checks + 1))
+"$eadreg" register "$src" "$tgt" --json --threads 3 >"$work/register3.json" 2>"$work/register3.err"
+"$python" - "$work/register.json" "$work/register3.json" <<'EOF' || fail "register --threads 3 differs from one thread (above)"
+import json, sys
+one, three = (json.load(open(path)) for path in sys.argv[1:3])
+for doc in (one, three):
+    doc.pop("total_ms"), doc.pop("stage_ms")
+assert one == three, {k: (one[k], three.get(k)) for k in one if one[k] != three.get(k)}
+EOF
+
 # --- view: PNG and SVG ------------------------------------------------------
 check_png() {
   "$python" - "$1" <<'EOF'
