@@ -129,6 +129,7 @@ inline Eigen::MatrixXf coarse_features(const SuperpointsRef& source, const Super
   const std::string what = "coarse_features";
   detail::require_superpoints(source, what + " (source)");
   detail::require_superpoints(target, what + " (target)");
+  if (threads < 1) throw invalid_argument(what + ": threads must be >= 1, got " + std::to_string(threads));
   const Eigen::Index D = source.descriptors.rows();
   if (target.descriptors.rows() != D) {
     throw invalid_argument(what + ": descriptor dimensions differ (source " + std::to_string(D) + ", target " +
@@ -160,7 +161,6 @@ inline Eigen::MatrixXf coarse_features(const SuperpointsRef& source, const Super
   const Descriptors src_unit = detail::unit_columns(detail::gather_columns(source.descriptors, candidates.source_indices));
   const Descriptors tgt_unit = detail::unit_columns(detail::gather_columns(target.descriptors, kept_targets));
   // N' x M', in blocks of targets; a maximum is exact in any order.
-  if (threads < 1) throw invalid_argument(what + ": threads must be >= 1, got " + std::to_string(threads));
   constexpr Eigen::Index kBlock = 128;
   const Eigen::Index n_kept = src_unit.cols(), m_kept = tgt_unit.cols(), blocks = (m_kept + kBlock - 1) / kBlock;
   Eigen::MatrixXf cosines(n_kept, m_kept);

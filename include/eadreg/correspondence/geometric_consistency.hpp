@@ -74,6 +74,7 @@ class SpectralConsistency {
       throw invalid_argument("SpectralConsistency: scores must be finite and >= 0");
     }
     if (count < 1) throw invalid_argument("SpectralConsistency: count must be >= 1");
+    if (options.threads < 1) throw invalid_argument("SpectralConsistency: threads must be >= 1");
     std::vector<ConsistencyResult> found;
     if (n_all < options.min_inliers) return found;
 
@@ -87,7 +88,6 @@ class SpectralConsistency {
     order.resize(static_cast<std::size_t>(m));
 
     const float tol2 = options.distance_tolerance * options.distance_tolerance;
-    if (options.threads < 1) throw invalid_argument("SpectralConsistency: threads must be >= 1");
     Eigen::MatrixXf compat = Eigen::MatrixXf::Zero(m, m);
     constexpr int kRows = 32;  // rows per item
     parallel_for(options.threads, (m + kRows - 1) / kRows, [&](std::ptrdiff_t item) {

@@ -822,8 +822,9 @@ class Pipeline {
     const LevelFeatures& tc = tgt.levels.front();
     RegistrationResult r = base;
     r.coarse_k = coarse_k;
-    const CoarsePrediction coarse = detail::with_threads(predictor, options.threads).predict(sc.ref(), tc.ref(), source_mask, target_mask,
-                                                      static_cast<std::size_t>(coarse_k), model_->coarse());
+    const CoarsePrediction coarse = detail::with_threads(predictor, options.threads)
+                                        .predict(sc.ref(), tc.ref(), source_mask, target_mask,
+                                                 static_cast<std::size_t>(coarse_k), model_->coarse());
     r.coarse_confidence = coarse.net.confidence.mean();
     std::vector<Transform> coarse_answers;
     if (options.coarse.use_consistency) {
