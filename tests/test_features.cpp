@@ -546,7 +546,7 @@ TEST_CASE("normals_from_knn: the k-d tree's neighbourhoods from a k-nearest tabl
   CHECK_THROWS_AS(eadreg::normals_from_knn(dense.leftCols(10), queries, knn, d2, options), eadreg::invalid_argument);
 }
 
-TEST_CASE("degeneracy: lines, planes and tunnels are named, a room is not", "[features][degeneracy]") {
+TEST_CASE("degeneracy: lines and planes are degenerate, a tunnel has weak normals, a room neither", "[features][degeneracy]") {
   std::vector<Eigen::Vector3f> line, plane, tunnel, room;
   for (int i = 0; i < 300; ++i) line.emplace_back(0.1f * static_cast<float>(i), 0.05f * static_cast<float>(i), 0.0f);
   add_grid(plane, -10.0f, 10.0f, -10.0f, 10.0f, 0.0f, false);
@@ -568,15 +568,18 @@ TEST_CASE("degeneracy: lines, planes and tunnels are named, a room is not", "[fe
   };
   const eadreg::CloudDegeneracy l = check(line), p = check(plane), t = check(tunnel), r = check(room);
   CHECK(l.degenerate);
+  CHECK_FALSE(l.weak_normals);
   CHECK_THAT(l.reason, Catch::StartsWith("is collinear"));
   CHECK(p.degenerate);
   CHECK_THAT(p.reason, Catch::StartsWith("is planar"));
   CHECK(p.axis_std_m(2) < 1e-6);
-  CHECK(t.degenerate);
+  CHECK_FALSE(t.degenerate);  // the pair decides (WeakAxisCheck)
+  CHECK(t.weak_normals);
   CHECK_THAT(t.reason, Catch::StartsWith("has surface normals that leave translation along"));
   CHECK(std::abs(t.weakest_direction.x()) > 0.99);
   CHECK(t.normal_spread < 0.02);
   CHECK_FALSE(r.degenerate);
+  CHECK_FALSE(r.weak_normals);
   CHECK(r.normal_spread > 0.02);
   CHECK(r.reason.empty());
   eadreg::Points3f two(3, 2);

@@ -277,7 +277,9 @@ TEST_CASE("robustness: planar-only scene (flat field)", "[robustness]") {
 TEST_CASE("robustness: tunnel (degenerate along its axis)", "[robustness]") {
   // A straight tunnel along x: floor, ceiling 6 m up, walls 4 m right and 6 m
   // left of the sensor; the sensor drives 4 m along it. Nothing constrains x:
-  // the normal-spread test names that direction.
+  // the normal-spread test names that direction, and the answer shifted
+  // along it does not refine back (WeakAxisCheck). Without that check the
+  // tunnel is refused before matching, with the same reason.
   const std::vector<Plane> tunnel{{Eigen::Vector3d::UnitZ(), 0.0},
                                   {Eigen::Vector3d::UnitZ(), 6.0},
                                   {Eigen::Vector3d::UnitY(), -4.0},
@@ -288,9 +290,23 @@ TEST_CASE("robustness: tunnel (degenerate along its axis)", "[robustness]") {
                                              default_options());
   INFO(eadreg::to_string(r.status) << ": " << r.message << "; RTE " << rte(r.T_target_source, truth) << " m, RRE "
                                    << rre(r.T_target_source, truth) << " deg");
+  // A lambda, not a stored Catch2 matcher: combined matchers keep references to temporaries.
+  const auto names_the_axis = [](const std::string& message) {
+    return message.find("has surface normals that leave translation along (1.00, ") != std::string::npos ||
+           message.find("has surface normals that leave translation along (-1.00, ") != std::string::npos;
+  };
   CHECK(r.status == Status::degenerate);
-  CHECK_THAT(r.message, Catch::StartsWith("the source has surface normals that leave translation along (1.00, ") ||
-                            Catch::StartsWith("the source has surface normals that leave translation along (-1.00, "));
+  CHECK(names_the_axis(r.message));
+  CHECK_THAT(r.message, Catch::Contains("does not come back"));
+  eadreg::AlignOptions unchecked = default_options();
+  unchecked.pipeline.dense.check.weak_axis.enabled = false;
+  const RegistrationResult refused =
+      eadreg::align(scan_planes(tunnel, T_world_source, 1), scan_planes(tunnel, T_world_target, 2), unchecked);
+  INFO(eadreg::to_string(refused.status) << ": " << refused.message);
+  CHECK(refused.status == Status::degenerate);
+  CHECK_THAT(refused.message, Catch::StartsWith("the source "));
+  CHECK(names_the_axis(refused.message));
+  CHECK(refused.stage_times.size() == 1);  // refused after the preprocess, before any matching
 }
 
 TEST_CASE("robustness: NaN and Inf coordinates", "[robustness]") {

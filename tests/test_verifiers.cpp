@@ -2,14 +2,19 @@
 // box): SuperpointVerifier (without the dense refinement) and DenseVerifier
 // (after it). The right answer passes; an answer that only lays ground on
 // ground, one off the surfaces, one the fine network does not trust and an
-// unconstrained refinement are rejected with their reason.
+// unconstrained refinement are rejected with their reason. Then the weak-axis
+// check on a tunnel and on a simulated parking lot.
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <limits>
 #include <random>
 #include <vector>
 
+#include <eadreg/features/degeneracy.hpp>
 #include <eadreg/features/normals.hpp>
+#include <eadreg/sampling/voxel_grid.hpp>
+#include <eadreg/sim/simulator.hpp>
 #include <eadreg/solver/dense_verifier.hpp>
 #include <eadreg/solver/superpoint_verifier.hpp>
 #include <eadreg/solver/upright_prior.hpp>
@@ -182,4 +187,100 @@ TEST_CASE("upright prior: answers that turn the vertical past the limit are drop
   CHECK(eadreg::upright_answers(answers, {180.0}).size() == 4);
   CHECK_THROWS_WITH(eadreg::upright_answers(answers, {-1.0}), Catch::Contains("UprightPriorOptions.max_tilt_deg"));
   CHECK_THROWS_WITH(eadreg::upright_answers(answers, {std::nan("")}), Catch::Contains("max_tilt_deg"));
+}
+
+namespace {
+
+/// A straight tunnel along x (floor, ceiling 5 m up, walls 3 m each side),
+/// on a jittered grid: no surface faces x.
+eadreg::Points3f tunnel(unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> jitter(-0.1f, 0.1f);
+  std::vector<Eigen::Vector3f> p;
+  for (float x = -40; x <= 40; x += 0.3f) {
+    for (float y = -3; y <= 3; y += 0.3f) {
+      p.emplace_back(x + jitter(rng), y + jitter(rng), 0.0f);
+      p.emplace_back(x + jitter(rng), y + jitter(rng), 5.0f);
+    }
+    for (float z = 0.3f; z < 5; z += 0.3f) {
+      p.emplace_back(x + jitter(rng), -3.0f, z + jitter(rng));
+      p.emplace_back(x + jitter(rng), 3.0f, z + jitter(rng));
+    }
+  }
+  eadreg::Points3f out(3, static_cast<Eigen::Index>(p.size()));
+  for (std::size_t i = 0; i < p.size(); ++i) out.col(static_cast<Eigen::Index>(i)) = p[i];
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("weak axis check: a tunnel does not hold a shifted answer, a sparse parking lot does", "[verifier][weak_axis]") {
+  const eadreg::WeakAxisCheck check;
+  {
+    const eadreg::Points3f source = tunnel(1), target = tunnel(2);
+    const eadreg::KdTree3f tree(target);
+    const eadreg::Points3f normals = eadreg::estimate_normals(tree, {eadreg::Neighbourhood{1.0f, 16}});
+    const eadreg::WeakAxisCheckResult r =
+        check.check(source, eadreg::Transform::Identity(), tree, normals, {{Eigen::Vector3d::UnitX(), "the tunnel's axis"}});
+    INFO(r.message);
+    CHECK_FALSE(r.ok);
+    CHECK(r.worst_return_m > 1.5);
+    CHECK_THAT(r.message, Catch::StartsWith("the tunnel's axis; shifted "));
+    // No weak direction: nothing to test.
+    const eadreg::WeakAxisCheckResult none = check.check(source, eadreg::Transform::Identity(), tree, normals, {});
+    CHECK(none.ok);
+    CHECK(none.worst_return_m == 0.0);
+  }
+  {
+    // A simulated VLP-16 pair in a parking lot (seed 5053, frames 47 and 57,
+    // docs/robustness.md): its normals barely see one horizontal direction,
+    // yet the car ends hold the right answer along it.
+    eadreg::sim::SimConfig config;
+    config.seed = 5053;
+    config.style = eadreg::sim::SceneStyle::parking_lot;
+    config.sensor = eadreg::sim::SensorKind::vlp16;
+    const eadreg::sim::ScanPair pair = eadreg::sim::make_pair(config, 47, 10);
+    const eadreg::Points3f source = eadreg::voxel_grid(pair.source.xyz).points;
+    const eadreg::Points3f target = eadreg::voxel_grid(pair.target.xyz).points;
+    const eadreg::KdTree3f source_tree(source), target_tree(target);
+    const eadreg::CloudDegeneracy weak_source = eadreg::check_degeneracy(source_tree);
+    const eadreg::CloudDegeneracy weak_target = eadreg::check_degeneracy(target_tree);
+    INFO("normal spread: source " << weak_source.normal_spread << ", target " << weak_target.normal_spread);
+    const eadreg::CloudDegeneracy& weak = weak_source.normal_spread < weak_target.normal_spread ? weak_source : weak_target;
+    REQUIRE(weak.weak_normals);
+    const Eigen::Vector3d direction_target = &weak == &weak_source
+                                                 ? Eigen::Vector3d(pair.T_target_source.topLeftCorner<3, 3>() * weak.weakest_direction)
+                                                 : weak.weakest_direction;
+    const eadreg::Points3f normals = eadreg::estimate_normals(target_tree, {eadreg::Neighbourhood{3.0f, 48}});
+    const eadreg::WeakAxisCheckResult r =
+        check.check(source, pair.T_target_source, target_tree, normals, {{direction_target, "the weak direction"}});
+    INFO(r.message);
+    CHECK(r.ok);
+    CHECK(r.worst_return_m < check.options.return_within_m);
+  }
+}
+
+TEST_CASE("weak axis check: bad options and inputs are rejected", "[verifier][weak_axis]") {
+  const eadreg::Points3f cloud = tunnel(3);
+  const eadreg::KdTree3f tree(cloud);
+  const eadreg::Points3f normals = eadreg::estimate_normals(tree, {eadreg::Neighbourhood{1.0f, 16}});
+  const eadreg::Transform I = eadreg::Transform::Identity();
+  const eadreg::WeakAxisCheck check;
+  CHECK_THROWS_WITH(check.check(cloud, I, tree, normals, {{Eigen::Vector3d(1.0, 1.0, 0.0), "x"}}),
+                    "WeakAxisCheck: directions must be unit vectors");
+  CHECK_THROWS_AS(check.check(cloud, I, tree, normals.leftCols(10), {}), eadreg::invalid_argument);
+  CHECK_THROWS_AS(check.check(cloud.leftCols(5), I, tree, normals, {}), eadreg::invalid_argument);
+  eadreg::Transform nan = I;
+  nan(0, 3) = std::numeric_limits<double>::quiet_NaN();
+  CHECK_THROWS_AS(check.check(cloud, nan, tree, normals, {}), eadreg::invalid_argument);
+  eadreg::WeakAxisCheck bad;
+  bad.options.return_within_m = bad.options.shift_m;
+  CHECK_THROWS_WITH(bad.check(cloud, I, tree, normals, {}), "WeakAxisCheckOptions: need 0 < return_within_m < shift_m");
+  bad = {};
+  bad.options.threads = 0;
+  CHECK_THROWS_AS(bad.check(cloud, I, tree, normals, {}), eadreg::invalid_argument);
+  // The dense verifier validates the options it carries.
+  eadreg::DenseVerifier verifier;
+  verifier.options.weak_axis.refine_iterations = 0;
+  CHECK_THROWS_AS(verifier.validate(), eadreg::invalid_argument);
 }

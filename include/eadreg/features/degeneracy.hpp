@@ -5,8 +5,9 @@
 //   - the spread of its surface normals: point-to-plane residuals constrain a
 //     translation t only through n·t, so a direction d with E[(n·d)²] ≈ 0
 //     (along a tunnel, across a flat field) is unconstrained for any matcher.
-// The dense refinement's information test comes too late for a tunnel: noisy
-// normals give its axis enough information to pass (docs/robustness.md).
+// A line or a plane is degenerate for any pair. A low normal spread is only a
+// suspicion: a tunnel and a sparse parking lot measure alike, so the pair
+// decides (solver/weak_axis_check.hpp; docs/robustness.md).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -25,9 +26,9 @@ struct DegeneracyOptions {
   /// Square roots of the two smaller covariance eigenvalues must reach it (m);
   /// healthy scans measure >= 0.9 m, a flat field 0.003 m. 0 disables.
   double min_axis_std_m = 0.1;
-  /// Smallest eigenvalue of E[n nᵀ] over the normals; the lowest measured on
-  /// healthy scans is 0.038 (simulated rural VLP-16; KITTI 00 >= 0.16), a
-  /// tunnel gives 0.012, a flat field 0.003. 0 disables.
+  /// Smallest eigenvalue of E[n nᵀ] over the normals below which the cloud
+  /// has weak_normals; a tunnel gives 0.012, KITTI 00 >= 0.16, simulated
+  /// VLP-16 parking lots down to 0.0045 (docs/robustness.md). 0 disables.
   double min_normal_spread = 0.02;
   /// Normals are estimated at about this many evenly strided points
   /// (docs/robustness.md: 512 against 1024 moves the spread by <= 16%).
@@ -39,8 +40,11 @@ struct CloudDegeneracy {
   Eigen::Vector3d axis_std_m = Eigen::Vector3d::Zero();  ///< standard deviation along each principal axis, largest first
   double normal_spread = 0.0;                          ///< smallest eigenvalue of E[n nᵀ]
   Eigen::Vector3d weakest_direction = Eigen::Vector3d::Zero();  ///< its eigenvector
-  bool degenerate = false;
-  std::string reason;  ///< what is unconstrained, when degenerate
+  bool degenerate = false;    ///< collinear or planar: no pair with it can be registered
+  /// normal_spread below min_normal_spread: translation along
+  /// weakest_direction may be free; only a pair can say (WeakAxisCheck).
+  bool weak_normals = false;
+  std::string reason;  ///< what is or may be unconstrained, when degenerate or weak_normals
 };
 
 namespace detail {
@@ -88,7 +92,7 @@ inline CloudDegeneracy check_degeneracy(const KdTree3f& tree, const DegeneracyOp
   d.weakest_direction = spread.eigenvectors().col(0);
   if (d.normal_spread < options.min_normal_spread) {
     const Eigen::Vector3d& w = d.weakest_direction;
-    d.degenerate = true;
+    d.weak_normals = true;
     d.reason = "has surface normals that leave translation along (" + detail::fixed(w.x(), 2) + ", " +
                detail::fixed(w.y(), 2) + ", " + detail::fixed(w.z(), 2) +
                ") unconstrained (smallest eigenvalue of E[n nT] " + detail::fixed(d.normal_spread, 4) + " < " +

@@ -721,11 +721,14 @@ class Pipeline {
                   " are needed";
       return finish(r, start);
     }
+    // A weak normal direction is left to the pair (the dense verifier's
+    // WeakAxisCheck); without that check it is refused here, as a line or a plane.
+    const bool weak_axis_checked = options.dense.enabled && options.dense.check.weak_axis.enabled;
     for (int c = 0; c < 2; ++c) {
-      const CloudFeatures& cloud = c == 0 ? src : tgt;
-      if (cloud.degeneracy.degenerate) {
+      const CloudDegeneracy& d = (c == 0 ? src : tgt).degeneracy;
+      if (d.degenerate || (d.weak_normals && !weak_axis_checked)) {
         r.status = Status::degenerate;
-        r.message = std::string(c == 0 ? "the source " : "the target ") + cloud.degeneracy.reason;
+        r.message = std::string(c == 0 ? "the source " : "the target ") + d.reason;
         return finish(r, start);
       }
     }
@@ -915,12 +918,26 @@ class Pipeline {
   /// failed it at 0.3 s m: docs/indoor.md). A scene the scale rule shrank
   /// (s < 1) is a room whatever the extent of its voxelized points, which
   /// weigh far walls seen through doors as much as the near ones (docs/indoor.md).
+  /// The weakest normal directions of the clouds with weak normals, in the
+  /// target frame of T_target_source (usually none).
+  static std::vector<WeakDirection> weak_normal_directions(const CloudFeatures& src, const CloudFeatures& tgt,
+                                                           const Transform& T_target_source) {
+    std::vector<WeakDirection> directions;
+    if (src.degeneracy.weak_normals) {
+      directions.push_back({T_target_source.topLeftCorner<3, 3>() * src.degeneracy.weakest_direction,
+                            "the source " + src.degeneracy.reason});
+    }
+    if (tgt.degeneracy.weak_normals) directions.push_back({tgt.degeneracy.weakest_direction, "the target " + tgt.degeneracy.reason});
+    return directions;
+  }
+
   DenseVerifierOptions scaled_check(double scale) const {
     DenseVerifierOptions check = options.dense.check;
     check.symmetry.shifts_below_std_m =
         scale < 1.0 ? std::numeric_limits<double>::infinity() : check.symmetry.shifts_below_std_m / scale;
     check.support_gate_m /= scale;
     check.symmetry.threads = options.threads;
+    check.weak_axis.threads = options.threads;
     return check;
   }
 
@@ -956,14 +973,18 @@ class Pipeline {
     // Dense refinement on the preprocessed clouds (default preset only), then its verifier.
     const DenseVerifier verifier{scaled_check(tgt.scale)};
     const DenseRefiner refiner = detail::with_threads(dense_refiner, options.threads);
+    const auto verify = [&](const PointToPlaneIcpResult& refined) {
+      return verifier.check(refined, *src.dense_tree, tgt.refinement_tree(), tgt.refinement_normals, tgt.weak_direction,
+                            weak_normal_directions(src, tgt, refined.T_target_source));
+    };
     PointToPlaneIcpResult icp =
         refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, r.T_target_source);
-    DenseCheck check = verifier.check(icp, *src.dense_tree, tgt.refinement_tree(), tgt.refinement_normals, tgt.weak_direction);
+    DenseCheck check = verify(icp);
     // A better supported pose next to the answer: the refinement stopped in a
     // local minimum; it starts again from there (docs/result.md).
     for (int restart = 0; restart < options.dense.local_minimum_restarts && check.T_better_nearby; ++restart) {
       icp = refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, *check.T_better_nearby);
-      check = verifier.check(icp, *src.dense_tree, tgt.refinement_tree(), tgt.refinement_normals, tgt.weak_direction);
+      check = verify(icp);
     }
     dense_ms += detail::elapsed_ms(t);
     r.T_target_source = icp.T_target_source;

@@ -1,6 +1,7 @@
 #pragma once
 // Final check of an answer after the dense refinement (the default preset):
-// the refinement must be constrained in every direction, the refined source
+// the refinement must be constrained in every direction (and along any
+// direction a cloud's normals barely see, held by the scene), the refined source
 // must lie on target surfaces, off the ground and along the scene's least
 // constrained direction, and it must be better supported than its symmetric
 // alternatives. Not part of the paper; what each threshold separates, as
@@ -8,6 +9,7 @@
 #include <algorithm>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "eadreg/core/error.hpp"
 #include "eadreg/core/types.hpp"
@@ -15,6 +17,7 @@
 #include "eadreg/solver/point_to_plane_icp.hpp"
 #include "eadreg/solver/support.hpp"
 #include "eadreg/solver/symmetry_check.hpp"
+#include "eadreg/solver/weak_axis_check.hpp"
 
 namespace eadreg {
 
@@ -27,13 +30,16 @@ struct DenseVerifierOptions {
   double min_structure_of_target_share = 0.2;
   double min_weak_direction_support = 0.15;  ///< weak_direction_support() within support_gate_m
   double support_gate_m = 0.3;
+  /// Directions of clouds with weak normals (CloudDegeneracy::weak_normals)
+  /// must hold the answer; disabled, such clouds are refused before matching.
+  WeakAxisCheckOptions weak_axis{};
   SymmetryCheckOptions symmetry{};  ///< last: better supported than its 90/180-degree turns
 };
 
 /// Which check failed, in the order they run.
 enum class DenseVerdict {
   ok,
-  unconstrained,  ///< the refinement's information leaves a direction free
+  unconstrained,  ///< the refinement's information, or the scene along a weak direction, leaves a direction free
   low_support,    ///< too few points on surfaces, off the ground, or along the weak direction
   ambiguous,      ///< a symmetric alternative is about as well supported
 };
@@ -57,6 +63,7 @@ struct DenseVerifier {
     if (!(options.min_structure_of_target_share >= 0.0)) {
       throw invalid_argument("DenseVerifier: min_structure_of_target_share must be >= 0");
     }
+    WeakAxisCheck{options.weak_axis}.validate();
   }
 
   /// The structure ratio an answer must reach on a target with `target_structure_share`.
@@ -66,10 +73,12 @@ struct DenseVerifier {
   }
 
   /// Checks the refinement `icp` of the source (its dense tree, in its own
-  /// frame) against the target's dense tree, its normals (one per point) and
-  /// the least constrained horizontal direction of those normals.
+  /// frame) against the target's dense tree, its normals (one per point),
+  /// the least constrained horizontal direction of those normals and the
+  /// directions the clouds' normals barely see (usually none).
   DenseCheck check(const PointToPlaneIcpResult& icp, const KdTree3f& source_tree, const KdTree3f& target_tree,
-                   const Points3f& target_normals, const Eigen::Vector2d& weak_direction) const {
+                   const Points3f& target_normals, const Eigen::Vector2d& weak_direction,
+                   const std::vector<WeakDirection>& weak_normal_directions = {}) const {
     validate();
     DenseCheck c;
     c.weak_direction_support = weak_direction_support(source_tree, icp.T_target_source, target_tree.points(),
@@ -79,6 +88,11 @@ struct DenseVerifier {
       c.verdict = DenseVerdict::unconstrained;
       c.message = "the dense refinement is unconstrained in some direction (smallest information eigenvalue " +
                   std::to_string(icp.min_information_eigenvalue) + ")";
+    } else if (const WeakAxisCheckResult held = WeakAxisCheck{options.weak_axis}.check(
+                   source_tree.points(), icp.T_target_source, target_tree, target_normals, weak_normal_directions);
+               !held.ok) {
+      c.verdict = DenseVerdict::unconstrained;
+      c.message = held.message;
     } else if (icp.inlier_ratio < options.min_inlier_ratio) {
       c.verdict = DenseVerdict::low_support;
       c.message = "only " + percent(icp.inlier_ratio) + " of the source points found a target surface";
