@@ -32,7 +32,7 @@ struct PointToPlaneIcpOptions {
   /// Source points the iterations use (an even stride through the cloud; 0:
   /// all). The last iteration uses every point, so the ratios, the
   /// degeneracy test and the information describe the whole cloud.
-  int max_source_points = 4096;
+  int max_source_points = 2048;
   /// OpenMP threads for the correspondence search. The sums are taken over
   /// fixed blocks of points in a fixed order, so any count gives the same answer.
   int threads = 1;

@@ -53,7 +53,7 @@ struct SymmetryCheckOptions {
   /// shift along the road (docs/result.md).
   double max_normal_vertical = 1.0;
   /// Brief point-to-plane refinement of each alternative (iterations, gates).
-  int refine_iterations = 6;
+  int refine_iterations = 4;
   double refine_start_gate_m = 2.0;
   double refine_final_gate_m = 0.3;
   /// An alternative that refines back to within these of the answer is the
