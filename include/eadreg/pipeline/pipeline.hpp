@@ -911,13 +911,6 @@ class Pipeline {
     dense_refine_and_verify(r, src, tgt, dense_ms);
   }
 
-  /// The final check's options in the coordinates of a scene at scale s. Its
-  /// gates scale with the scene, except two that stay in metres: the size
-  /// that tells a room from a street, and the weak-direction gate, which must
-  /// bridge the sensor's ring spacing (a sparse VLP-16's right indoor answers
-  /// failed it at 0.3 s m: docs/indoor.md). A scene the scale rule shrank
-  /// (s < 1) is a room whatever the extent of its voxelized points, which
-  /// weigh far walls seen through doors as much as the near ones (docs/indoor.md).
   /// The weakest normal directions of the clouds with weak normals, in the
   /// target frame of T_target_source (usually none).
   static std::vector<WeakDirection> weak_normal_directions(const CloudFeatures& src, const CloudFeatures& tgt,
@@ -931,6 +924,13 @@ class Pipeline {
     return directions;
   }
 
+  /// The final check's options in the coordinates of a scene at scale s. Its
+  /// gates scale with the scene, except two that stay in metres: the size
+  /// that tells a room from a street, and the weak-direction gate, which must
+  /// bridge the sensor's ring spacing (a sparse VLP-16's right indoor answers
+  /// failed it at 0.3 s m: docs/indoor.md). A scene the scale rule shrank
+  /// (s < 1) is a room whatever the extent of its voxelized points, which
+  /// weigh far walls seen through doors as much as the near ones (docs/indoor.md).
   DenseVerifierOptions scaled_check(double scale) const {
     DenseVerifierOptions check = options.dense.check;
     check.symmetry.shifts_below_std_m =
