@@ -546,7 +546,7 @@ TEST_CASE("normals_from_knn: the k-d tree's neighbourhoods from a k-nearest tabl
   CHECK_THROWS_AS(eadreg::normals_from_knn(dense.leftCols(10), queries, knn, d2, options), eadreg::invalid_argument);
 }
 
-TEST_CASE("degeneracy: lines and planes are degenerate, a tunnel has weak normals, a room neither", "[features][degeneracy]") {
+TEST_CASE("degeneracy: lines and planes are degenerate, a tunnel has weak normals, a closed corridor only its shift invariance", "[features][degeneracy]") {
   std::vector<Eigen::Vector3f> line, plane, tunnel, room;
   for (int i = 0; i < 300; ++i) line.emplace_back(0.1f * static_cast<float>(i), 0.05f * static_cast<float>(i), 0.0f);
   add_grid(plane, -10.0f, 10.0f, -10.0f, 10.0f, 0.0f, false);
@@ -578,10 +578,23 @@ TEST_CASE("degeneracy: lines and planes are degenerate, a tunnel has weak normal
   CHECK_THAT(t.reason, Catch::StartsWith("has surface normals that leave translation along"));
   CHECK(std::abs(t.weakest_direction.x()) > 0.99);
   CHECK(t.normal_spread < 0.02);
+  CHECK(t.shift_invariance > 0.6);
+  // Closed at both ends, the 30 m corridor's spread is healthy, but most of
+  // its structure (the side walls) stays on itself shifted 2 m along it: the
+  // pair decides (its end walls hold the answer).
   CHECK_FALSE(r.degenerate);
-  CHECK_FALSE(r.weak_normals);
   CHECK(r.normal_spread > 0.02);
-  CHECK(r.reason.empty());
+  CHECK(r.shift_invariance > 0.6);
+  CHECK(r.weak_normals);
+  CHECK_THAT(r.reason, Catch::StartsWith("looks alike shifted 2.0 m along ("));
+  eadreg::DegeneracyOptions no_invariance;
+  no_invariance.max_shift_invariance = 2.0;
+  const eadreg::CloudDegeneracy r_spread_only = eadreg::check_degeneracy(eadreg::KdTree3f(to_matrix(room)), no_invariance);
+  CHECK_FALSE(r_spread_only.weak_normals);
+  CHECK(r_spread_only.reason.empty());
+  eadreg::DegeneracyOptions bad;
+  bad.invariance_shift_m = 0.0;
+  CHECK_THROWS_AS(eadreg::check_degeneracy(eadreg::KdTree3f(to_matrix(room)), bad), eadreg::invalid_argument);
   eadreg::Points3f two(3, 2);
   two.setZero();
   CHECK_THROWS_AS(eadreg::check_degeneracy(eadreg::KdTree3f(two)), eadreg::invalid_argument);

@@ -94,11 +94,13 @@ struct Plane {
   double offset;
 };
 
-/// Casts the HDL-64E's beams (1000 azimuths per ring, its range noise and
-/// limits) from `T_world_sensor` onto planes; points in the sensor frame.
-/// Scenes made only of planes are the textbook degenerate cases.
-Points3f scan_planes(const std::vector<Plane>& planes, const Transform& T_world_sensor, std::uint64_t seed) {
-  const eadreg::sim::SensorModel sensor = eadreg::sim::sensor_model(eadreg::sim::SensorKind::hdl64e);
+/// Casts a sensor's beams (1000 azimuths per ring, its range noise and
+/// limits; the HDL-64E unless told) from `T_world_sensor` onto planes;
+/// points in the sensor frame. Scenes made only of planes are the textbook
+/// degenerate cases.
+Points3f scan_planes(const std::vector<Plane>& planes, const Transform& T_world_sensor, std::uint64_t seed,
+                     eadreg::sim::SensorKind kind = eadreg::sim::SensorKind::hdl64e) {
+  const eadreg::sim::SensorModel sensor = eadreg::sim::sensor_model(kind);
   const Eigen::Matrix3d R = T_world_sensor.topLeftCorner<3, 3>();
   const Eigen::Vector3d origin = T_world_sensor.topRightCorner<3, 1>();
   std::mt19937_64 rng(seed);
@@ -307,6 +309,26 @@ TEST_CASE("robustness: tunnel (degenerate along its axis)", "[robustness]") {
   CHECK_THAT(refused.message, Catch::StartsWith("the source "));
   CHECK(names_the_axis(refused.message));
   CHECK(refused.stage_times.size() == 1);  // refused after the preprocess, before any matching
+}
+
+TEST_CASE("robustness: tunnel seen by a VLP-16 (stray normals along its axis)", "[robustness]") {
+  // The VLP-16's sparse rings give the tunnel's floor normals along its axis
+  // (a neighbourhood holding one ring), so the normal spread looks healthy;
+  // the cloud still looks alike shifted along that axis, and the pair
+  // check finds nothing holding it. Before both tests: `ok`, 4 m off.
+  const std::vector<Plane> tunnel{{Eigen::Vector3d::UnitZ(), 0.0},
+                                  {Eigen::Vector3d::UnitZ(), 6.0},
+                                  {Eigen::Vector3d::UnitY(), -4.0},
+                                  {Eigen::Vector3d::UnitY(), 6.0}};
+  const auto vlp16 = eadreg::sim::SensorKind::vlp16;
+  const Transform T_world_source = pose(0, 0, 1.73, 0), T_world_target = pose(4, 0, 1.73, 0);
+  const Transform truth = eadreg::inverse_rigid(T_world_target) * T_world_source;
+  const RegistrationResult r = eadreg::align(scan_planes(tunnel, T_world_source, 1, vlp16),
+                                             scan_planes(tunnel, T_world_target, 2, vlp16), default_options());
+  INFO(eadreg::to_string(r.status) << ": " << r.message << "; RTE " << rte(r.T_target_source, truth) << " m");
+  CHECK(r.status == Status::degenerate);
+  CHECK_THAT(r.message, Catch::Contains("looks alike shifted 2.0 m along (1.00, ") || Catch::Contains("looks alike shifted 2.0 m along (-1.00, "));
+  CHECK_THAT(r.message, Catch::Contains("does not come back"));
 }
 
 TEST_CASE("robustness: NaN and Inf coordinates", "[robustness]") {

@@ -287,7 +287,9 @@ CloudFeatures preprocess_cloud(const Points3f& raw, std::uint64_t seed, const Sa
     f.preprocess_ms = detail::elapsed_ms(t0);
     return f;
   }
-  f.degeneracy = check_degeneracy(*f.dense_tree, options.input.degeneracy);
+  DegeneracyOptions degeneracy = options.input.degeneracy;
+  degeneracy.invariance_shift_m /= scale;  // a shift in metres, whatever the scene's scale
+  f.degeneracy = check_degeneracy(*f.dense_tree, degeneracy);
   f.preprocess_ms = detail::elapsed_ms(t0);
   return f;
 }
