@@ -94,6 +94,12 @@ struct Plane {
   double offset;
 };
 
+/// A straight tunnel along x: floor, ceiling 6 m up, walls 4 m right and 6 m
+/// left of a sensor on its axis.
+std::vector<Plane> straight_tunnel() {
+  return {{Eigen::Vector3d::UnitZ(), 0.0}, {Eigen::Vector3d::UnitZ(), 6.0}, {Eigen::Vector3d::UnitY(), -4.0}, {Eigen::Vector3d::UnitY(), 6.0}};
+}
+
 /// Casts a sensor's beams (1000 azimuths per ring, its range noise and
 /// limits; the HDL-64E unless told) from `T_world_sensor` onto planes;
 /// points in the sensor frame. Scenes made only of planes are the textbook
@@ -282,10 +288,7 @@ TEST_CASE("robustness: tunnel (degenerate along its axis)", "[robustness]") {
   // the normal-spread test names that direction, and the answer shifted
   // along it does not refine back (WeakAxisCheck). Without that check the
   // tunnel is refused before matching, with the same reason.
-  const std::vector<Plane> tunnel{{Eigen::Vector3d::UnitZ(), 0.0},
-                                  {Eigen::Vector3d::UnitZ(), 6.0},
-                                  {Eigen::Vector3d::UnitY(), -4.0},
-                                  {Eigen::Vector3d::UnitY(), 6.0}};
+  const std::vector<Plane> tunnel = straight_tunnel();
   const Transform T_world_source = pose(0, 0, 1.73, 0), T_world_target = pose(4, 0, 1.73, 0);
   const Transform truth = eadreg::inverse_rigid(T_world_target) * T_world_source;
   const RegistrationResult r = eadreg::align(scan_planes(tunnel, T_world_source, 1), scan_planes(tunnel, T_world_target, 2),
@@ -316,10 +319,7 @@ TEST_CASE("robustness: tunnel seen by a VLP-16 (stray normals along its axis)", 
   // (a neighbourhood holding one ring), so the normal spread looks healthy;
   // the cloud still looks alike shifted along that axis, and the pair
   // check finds nothing holding it. Before both tests: `ok`, 4 m off.
-  const std::vector<Plane> tunnel{{Eigen::Vector3d::UnitZ(), 0.0},
-                                  {Eigen::Vector3d::UnitZ(), 6.0},
-                                  {Eigen::Vector3d::UnitY(), -4.0},
-                                  {Eigen::Vector3d::UnitY(), 6.0}};
+  const std::vector<Plane> tunnel = straight_tunnel();
   const auto vlp16 = eadreg::sim::SensorKind::vlp16;
   const Transform T_world_source = pose(0, 0, 1.73, 0), T_world_target = pose(4, 0, 1.73, 0);
   const Transform truth = eadreg::inverse_rigid(T_world_target) * T_world_source;

@@ -70,17 +70,16 @@ inline std::string fixed(double value, int decimals) {
   std::snprintf(buffer, sizeof buffer, "%.*f", decimals, value);
   return buffer;
 }
-}  // namespace detail
 
-namespace detail {
 /// CloudDegeneracy::shift_invariance of the normal samples (unit normals, one per sample).
 inline double shift_invariance(const KdTree3f& tree, const Points3f& samples, const Points3d& normals,
                                const Eigen::Vector3d& direction, const DegeneracyOptions& options) {
   const float gate2 = static_cast<float>(options.invariance_gate_m * options.invariance_gate_m);
+  const double max_structure_normal_z = std::sqrt(0.5);  // within 45° of horizontal
   Eigen::Index structure = 0, stays = 0;
   for (Eigen::Index i = 0; i < samples.cols(); ++i) {
     const Eigen::Vector3d n = normals.col(i);
-    if (!(std::abs(n.z()) < std::sqrt(0.5))) continue;  // ground and ceilings stay on themselves anywhere
+    if (!(std::abs(n.z()) < max_structure_normal_z)) continue;  // ground and ceilings stay on themselves anywhere
     ++structure;
     for (double sign : {1.0, -1.0}) {
       const Eigen::Vector3d moved = samples.col(i).cast<double>() + sign * options.invariance_shift_m * direction;

@@ -258,4 +258,15 @@ class PointToPlaneIcp {
   }
 };
 
+/// A short refinement of a trial pose, as the final checks run them
+/// (SymmetryCheck, WeakAxisCheck): `iterations` steps, the gate shrinking
+/// from start_gate_m to final_gate_m.
+inline PointToPlaneIcp brief_point_to_plane(int iterations, double start_gate_m, double final_gate_m) {
+  PointToPlaneIcpOptions options;
+  options.max_iterations = iterations;
+  options.max_correspondence_distance = start_gate_m;
+  options.final_correspondence_distance = final_gate_m;
+  return PointToPlaneIcp(options);
+}
+
 }  // namespace eadreg

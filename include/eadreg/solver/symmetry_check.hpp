@@ -201,11 +201,8 @@ class SymmetryCheck {
       turns.push_back({"180 deg about the second wall normal", wall_b, kPi});
     }
 
-    PointToPlaneIcpOptions icp_options;
-    icp_options.max_iterations = options.refine_iterations;
-    icp_options.max_correspondence_distance = options.refine_start_gate_m;
-    icp_options.final_correspondence_distance = options.refine_final_gate_m;
-    const PointToPlaneIcp icp(icp_options);
+    const PointToPlaneIcp icp =
+        brief_point_to_plane(options.refine_iterations, options.refine_start_gate_m, options.refine_final_gate_m);
     std::vector<std::pair<std::string, Transform>> moves;
     for (const Turn& turn : turns) {
       Transform turned = Transform::Identity();

@@ -96,11 +96,8 @@ class WeakAxisCheck {
     if (!options.enabled || directions.empty()) return result;
 
     const Points3f sample = stride_subset(source, options.refine_source_points);
-    PointToPlaneIcpOptions icp_options;
-    icp_options.max_iterations = options.refine_iterations;
-    icp_options.max_correspondence_distance = options.refine_start_gate_m;
-    icp_options.final_correspondence_distance = options.refine_final_gate_m;
-    const PointToPlaneIcp icp(icp_options);
+    const PointToPlaneIcp icp =
+        brief_point_to_plane(options.refine_iterations, options.refine_start_gate_m, options.refine_final_gate_m);
     const std::size_t shifts = 2 * directions.size();
     std::vector<double> returned_m(shifts);
     parallel_for(options.threads, static_cast<std::ptrdiff_t>(shifts), [&](std::ptrdiff_t s) {
