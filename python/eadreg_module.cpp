@@ -450,6 +450,8 @@ PYBIND11_MODULE(eadreg, m) {
       .def_readonly("structure_ratio", &eadreg::RegistrationResult::structure_ratio)
       .def_readonly("target_structure_share", &eadreg::RegistrationResult::target_structure_share)
       .def_readonly("symmetry_margin", &eadreg::RegistrationResult::symmetry_margin)
+      .def_readonly("dense_iterations", &eadreg::RegistrationResult::dense_iterations)
+      .def_readonly("dense_converged", &eadreg::RegistrationResult::dense_converged)
       .def_readonly("scale", &eadreg::RegistrationResult::scale)
       .def_readonly("source_points", &eadreg::RegistrationResult::source_points)
       .def_readonly("target_points", &eadreg::RegistrationResult::target_points)

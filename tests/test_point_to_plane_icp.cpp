@@ -49,8 +49,19 @@ TEST_CASE("PointToPlaneIcp: structure_ratio counts only off-ground support", "[i
     T_small.topRightCorner<3, 1>() = Eigen::Vector3d(0.2, -0.1, 0.05);
     const PointToPlaneIcpResult r = icp.refine(target, tree, normals, T_small);
     CHECK(r.T_target_source.topRightCorner<3, 1>().norm() < 0.02);
+    CHECK(r.converged);
+    CHECK(r.iterations < icp.options.max_iterations);
     CHECK(r.inlier_ratio > 0.95);
     CHECK(r.structure_ratio == Approx(wall_share).margin(0.03));
+  }
+  SECTION("iterations that run out while the pose still moves are not converged") {
+    Transform T_small = Transform::Identity();
+    T_small.topRightCorner<3, 1>() = Eigen::Vector3d(0.2, -0.1, 0.05);
+    PointToPlaneIcpOptions one;
+    one.max_iterations = 1;  // the first step moves the pose by ~0.2 m
+    const PointToPlaneIcpResult r = PointToPlaneIcp(one).refine(target, tree, normals, T_small);
+    CHECK(r.iterations == 1);
+    CHECK_FALSE(r.converged);
   }
   SECTION("shifted 8 m: the ground still lies on the plane, the walls do not") {
     Transform T_wrong = Transform::Identity();

@@ -962,3 +962,33 @@ TEST_CASE("scale: an indoor handheld walk is registered at its scale, pair and o
   CHECK(rre(r.T_target_source, truth) < 0.5);
   CHECK(outdoor_only.register_pair(a.xyz, b.xyz).status == Status::degenerate);
 }
+
+TEST_CASE("robustness: a refinement still moving when its iterations run out goes on (indoor HDL-64E)", "[robustness][indoor]") {
+  // Held-out seed 8601, frames 4 -> 14 (docs/result.md): from the fine answer
+  // (0.29 m, 7.4 deg off) tilt and height slide together down a slow valley;
+  // 20 iterations stopped 0.39 m off, still moving, and that answer passed
+  // every final check. The refinement goes on while it has not converged.
+  eadreg::sim::SimConfig cfg;
+  cfg.seed = 8601;
+  cfg.style = eadreg::sim::SceneStyle::indoor;
+  cfg.trajectory = eadreg::sim::TrajectoryKind::handheld;
+  cfg.sensor = eadreg::sim::SensorKind::hdl64e;
+  eadreg::sim::Simulator sim(cfg);
+  const eadreg::sim::SimulatedScan source = sim.scan(4), target = sim.scan(14);
+  const Transform truth = sim.T_world_sensor(14).inverse() * sim.T_world_sensor(4);
+
+  const RegistrationResult r = eadreg::ModelPipeline(shipped_model()).register_pair(source.xyz, target.xyz);
+  INFO(eadreg::to_string(r.status) << ": " << r.message << "; RTE " << rte(r.T_target_source, truth) << " m after "
+                                   << r.dense_iterations << " iterations");
+  CHECK(r.ok());
+  CHECK(r.dense_converged);
+  CHECK(r.dense_iterations > eadreg::PointToPlaneIcpOptions{}.max_iterations);
+  CHECK(rte(r.T_target_source, truth) < 0.05);
+  CHECK(rre(r.T_target_source, truth) < 0.5);
+
+  eadreg::PipelineOptions one_round = eadreg::presets::kitti();
+  one_round.dense.unconverged_rounds = 0;
+  const RegistrationResult stopped = eadreg::ModelPipeline(shipped_model(), one_round).register_pair(source.xyz, target.xyz);
+  CHECK_FALSE(stopped.dense_converged);
+  CHECK(rte(stopped.T_target_source, truth) > 0.3);
+}

@@ -149,6 +149,10 @@ struct DenseStageOptions {
   /// Times the refinement starts again from a better supported pose that the
   /// symmetry check found next to the answer (DenseCheck::T_better_nearby).
   int local_minimum_restarts = 1;
+  /// Rounds of the refinement added, from where it stopped, while its
+  /// iterations run out with the pose still moving (a slow valley: a
+  /// room's coupled tilt and height took 45 iterations; docs/result.md).
+  int unconverged_rounds = 2;
 };
 
 /// Run-time settings, one group per stage. Zero for a count means "as the
@@ -979,17 +983,28 @@ class Pipeline {
       return verifier.check(refined, *src.dense_tree, tgt.refinement_tree(), tgt.refinement_normals, tgt.weak_direction,
                             weak_normal_directions(src, tgt, refined.T_target_source));
     };
-    PointToPlaneIcpResult icp =
-        refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, r.T_target_source);
+    int iterations = 0;
+    const auto refine_from = [&](const Transform& T_start) {
+      PointToPlaneIcpResult refined = refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, T_start);
+      iterations += refined.iterations;
+      for (int round = 0; round < options.dense.unconverged_rounds && !refined.converged; ++round) {
+        refined = refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, refined.T_target_source);
+        iterations += refined.iterations;
+      }
+      return refined;
+    };
+    PointToPlaneIcpResult icp = refine_from(r.T_target_source);
     DenseCheck check = verify(icp);
     // A better supported pose next to the answer: the refinement stopped in a
     // local minimum; it starts again from there (docs/result.md).
     for (int restart = 0; restart < options.dense.local_minimum_restarts && check.T_better_nearby; ++restart) {
-      icp = refiner.refine(src.dense, tgt.refinement_tree(), tgt.refinement_normals, *check.T_better_nearby);
+      icp = refine_from(*check.T_better_nearby);
       check = verify(icp);
     }
     dense_ms += detail::elapsed_ms(t);
     r.T_target_source = icp.T_target_source;
+    r.dense_iterations = iterations;
+    r.dense_converged = icp.converged;
     r.information = icp.information;
     r.inlier_ratio = icp.inlier_ratio;
     r.structure_ratio = icp.structure_ratio;
@@ -1079,6 +1094,7 @@ class Pipeline {
     }
     if (!(options.input.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: input.recentre_beyond_m must be >= 0");
     if (options.dense.local_minimum_restarts < 0) throw invalid_argument("Pipeline: dense.local_minimum_restarts must be >= 0");
+    if (options.dense.unconverged_rounds < 0) throw invalid_argument("Pipeline: dense.unconverged_rounds must be >= 0");
     if (!(options.input.min_scene_std_m >= 0.0)) throw invalid_argument("Pipeline: input.min_scene_std_m must be >= 0");
     const SceneScaleOptions& sc = options.input.scale;
     if (!(sc.fixed > 0.0 && std::isfinite(sc.fixed))) throw invalid_argument("Pipeline: input.scale.fixed must be finite and > 0");

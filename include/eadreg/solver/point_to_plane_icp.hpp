@@ -1,7 +1,7 @@
 #pragma once
 // Dense point-to-plane ICP, warm-started from the fine stage. Not part of the
 // paper: the default preset adds it because it measurably improves accuracy
-// (docs/ablations.md); the `paper` preset uses NullDenseRefiner.
+// (docs/ablations.md); the `paper` preset turns it off (DenseStageOptions::enabled).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -47,6 +47,10 @@ struct PointToPlaneIcpOptions {
 struct PointToPlaneIcpResult {
   Transform T_target_source = Transform::Identity();
   int iterations = 0;
+  /// The last step was below both convergence thresholds (on every point).
+  /// False when the iterations ran out while the pose was still moving: a
+  /// slow valley, not an answer (docs/result.md).
+  bool converged = false;
   int correspondences = 0;  ///< at the last iteration: source points matched to a target plane
   double inlier_ratio = 0.0;  ///< source points with a target within the gate (plane or not) / source points
   /// Correspondences on structure (target normal not near vertical) / source
@@ -164,7 +168,10 @@ class PointToPlaneIcp {
       T = step * T;
       gate = std::max(options.final_correspondence_distance, gate * shrink);
       const bool converged = angle < options.convergence_rotation && delta.tail<3>().norm() < options.convergence_translation;
-      if (converged && last) break;
+      if (converged && last) {
+        result.converged = true;
+        break;
+      }
       // Converged on the subset: one more iteration, on every point at the final gate.
       if (converged) {
         last = true;
