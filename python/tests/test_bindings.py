@@ -50,7 +50,7 @@ def assert_same_as_cli(r, expected, what):
     for field in ("coarse_confidence", "fine_confidence", "inlier_ratio", "structure_ratio"):
         assert abs(getattr(r, field) - expected[field]) <= TOLERANCE, \
             "%s: %s %r, C++ %r" % (what, field, getattr(r, field), expected[field])
-    for field in ("coarse_k", "coarse_hypothesis"):
+    for field in ("coarse_k", "coarse_hypothesis", "dense_iterations", "dense_converged"):
         assert getattr(r, field) == expected[field], "%s: %s differs" % (what, field)
     assert list(r.stage_times) == list(expected["stage_ms"]), "%s: stages differ" % what
 
