@@ -169,7 +169,10 @@ void BM_DenseVerifier(benchmark::State& state) {
   const eadreg::CloudFeatures& t = described().target.features;
   const eadreg::PointToPlaneIcpResult icp =
       eadreg::PointToPlaneIcp{}.refine(s.dense, t.refinement_tree(), t.refinement_normals, pair().T_target_source);
-  const eadreg::DenseVerifier verifier{eadreg::presets::kitti().dense.check};
+  const eadreg::PipelineOptions options = eadreg::presets::kitti();
+  eadreg::DenseVerifierOptions check = options.dense.check;
+  check.symmetry.max_tilt_deg = options.coarse.upright.max_tilt_deg;  // as the pipeline passes it
+  const eadreg::DenseVerifier verifier{check};
   for (auto _ : state) {
     benchmark::DoNotOptimize(verifier.check(icp, *s.dense_tree, t.refinement_tree(), t.refinement_normals, t.weak_direction));
   }

@@ -188,6 +188,18 @@ TEST_CASE("symmetry: furniture breaks the symmetry: the right answer is ok, the 
     CHECK(right.ok);
     CHECK(right.margin >= check.options.min_support_margin);
     CHECK(right.alternatives.size() == 9);
+    // Under an upright prior of 90 degrees the two wall flips could never be
+    // the answer: they are not tested, and the others are as before.
+    eadreg::SymmetryCheckOptions upright;
+    upright.max_tilt_deg = 90.0;
+    const eadreg::SymmetryCheckResult kept =
+        eadreg::SymmetryCheck(upright).check(c.source, c.T_target_source, tree, c.target_normals);
+    CHECK(kept.ok);
+    REQUIRE(kept.alternatives.size() == 7);
+    for (const eadreg::SymmetryAlternative& alt : kept.alternatives) {
+      CHECK(alt.name.find("wall normal") == std::string::npos);
+      CHECK(eadreg::tilt_deg(alt.T_target_source) < 90.0);
+    }
     for (double deg : {90.0, 180.0, -90.0}) {
       INFO("turned by " << deg);
       const eadreg::SymmetryCheckResult wrong = check.check(c.source, turned(c.T_target_source, deg), tree, c.target_normals);
@@ -294,6 +306,9 @@ TEST_CASE("symmetry: bad input throws eadreg::invalid_argument", "[symmetry]") {
   CHECK_THROWS_AS(eadreg::SymmetryCheck(o).check(c.source, c.T_target_source, tree, c.target_normals), eadreg::invalid_argument);
   o = {};
   o.street_shift_margin = std::nan("");
+  CHECK_THROWS_AS(eadreg::SymmetryCheck(o).check(c.source, c.T_target_source, tree, c.target_normals), eadreg::invalid_argument);
+  o = {};
+  o.max_tilt_deg = 181.0;
   CHECK_THROWS_AS(eadreg::SymmetryCheck(o).check(c.source, c.T_target_source, tree, c.target_normals), eadreg::invalid_argument);
   o = {};
   o.refine_final_gate_m = 3.0;

@@ -937,12 +937,14 @@ class Pipeline {
   /// failed it at 0.3 s m: docs/indoor.md). A scene the scale rule shrank
   /// (s < 1) is a room whatever the extent of its voxelized points, which
   /// weigh far walls seen through doors as much as the near ones (docs/indoor.md).
+  /// Its symmetric alternatives keep to the coarse stage's upright prior.
   DenseVerifierOptions scaled_check(double scale) const {
     DenseVerifierOptions check = options.dense.check;
     check.symmetry.shifts_below_std_m =
         scale < 1.0 ? std::numeric_limits<double>::infinity() : check.symmetry.shifts_below_std_m / scale;
     check.support_gate_m /= scale;
     check.symmetry.threads = options.threads;
+    check.symmetry.max_tilt_deg = options.coarse.upright.max_tilt_deg;
     check.weak_axis.threads = options.threads;
     return check;
   }

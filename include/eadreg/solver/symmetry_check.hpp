@@ -34,6 +34,7 @@
 #include "eadreg/sampling/stride_subset.hpp"
 #include "eadreg/search/kdtree.hpp"
 #include "eadreg/solver/point_to_plane_icp.hpp"
+#include "eadreg/solver/upright_prior.hpp"
 
 namespace eadreg {
 
@@ -65,6 +66,11 @@ struct SymmetryCheckOptions {
   double min_support_margin = 0.03;
   /// Also flip the answer by 180 degrees about the dominant wall normals.
   bool flip_about_walls = true;
+  /// Alternatives that tilt the vertical by more than this (tilt_deg(),
+  /// solver/upright_prior.hpp) are not tested: under an upright prior they
+  /// could never be the answer. The pipeline passes coarse.upright's 90, which
+  /// leaves out the wall flips; 180 tests every alternative.
+  double max_tilt_deg = 180.0;
   /// Also shift the answer by +-these (m) along the wall axis that the
   /// target's normals constrain less (the corridor's axis), in scenes whose
   /// largest horizontal principal standard deviation is below
@@ -209,6 +215,7 @@ class SymmetryCheck {
       const Eigen::Matrix3d R = Eigen::AngleAxisd(turn.angle, turn.axis).toRotationMatrix();
       turned.topLeftCorner<3, 3>() = R;
       turned.topRightCorner<3, 1>() = centre - R * centre;  // about the axis through the centre
+      if (options.max_tilt_deg < 180.0 && tilt_deg(turned * T_target_source) > options.max_tilt_deg) continue;
       moves.emplace_back(turn.name, turned);
     }
     const std::size_t turn_count = moves.size();
@@ -288,6 +295,7 @@ class SymmetryCheck {
       throw invalid_argument("SymmetryCheckOptions: max_normal_vertical must be in (0, 1]");
     }
     if (o.threads < 1) throw invalid_argument("SymmetryCheckOptions: threads must be >= 1");
+    require_valid(UprightPriorOptions{o.max_tilt_deg}, "SymmetryCheckOptions");
     if (o.refine_iterations < 0) throw invalid_argument("SymmetryCheckOptions: refine_iterations must be >= 0");
     if (!(o.refine_start_gate_m > 0.0) || !(o.refine_final_gate_m > 0.0) || o.refine_final_gate_m > o.refine_start_gate_m) {
       throw invalid_argument("SymmetryCheckOptions: need 0 < refine_final_gate_m <= refine_start_gate_m");
