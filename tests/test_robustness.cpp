@@ -286,8 +286,9 @@ TEST_CASE("robustness: tunnel (degenerate along its axis)", "[robustness]") {
   // A straight tunnel along x: floor, ceiling 6 m up, walls 4 m right and 6 m
   // left of the sensor; the sensor drives 4 m along it. Nothing constrains x:
   // the normal-spread test names that direction, and the answer shifted
-  // along it does not refine back (WeakAxisCheck). Without that check the
-  // tunnel is refused before matching, with the same reason.
+  // along it does not refine back (WeakAxisCheck). Without that check (off,
+  // or no dense refinement) the answer is reported degenerate, with the
+  // cloud's reason.
   const std::vector<Plane> tunnel = straight_tunnel();
   const Transform T_world_source = pose(0, 0, 1.73, 0), T_world_target = pose(4, 0, 1.73, 0);
   const Transform truth = eadreg::inverse_rigid(T_world_target) * T_world_source;
@@ -305,13 +306,22 @@ TEST_CASE("robustness: tunnel (degenerate along its axis)", "[robustness]") {
   CHECK_THAT(r.message, Catch::Contains("does not come back"));
   eadreg::AlignOptions unchecked = default_options();
   unchecked.pipeline.dense.check.weak_axis.enabled = false;
-  const RegistrationResult refused =
+  const RegistrationResult flagged =
       eadreg::align(scan_planes(tunnel, T_world_source, 1), scan_planes(tunnel, T_world_target, 2), unchecked);
-  INFO(eadreg::to_string(refused.status) << ": " << refused.message);
-  CHECK(refused.status == Status::degenerate);
-  CHECK_THAT(refused.message, Catch::StartsWith("the source "));
-  CHECK(names_the_axis(refused.message));
-  CHECK(refused.stage_times.size() == 1);  // refused after the preprocess, before any matching
+  INFO(eadreg::to_string(flagged.status) << ": " << flagged.message);
+  CHECK(flagged.status == Status::degenerate);
+  CHECK_THAT(flagged.message, Catch::StartsWith("the source "));
+  CHECK(names_the_axis(flagged.message));
+  CHECK_THAT(flagged.message, Catch::EndsWith("not checked along it (the weak-axis check is off)"));
+  CHECK(flagged.stage_times.back().stage == "dense_refine");  // matched and refined, then flagged
+  eadreg::AlignOptions paper = default_options();
+  paper.pipeline = eadreg::presets::paper();
+  const RegistrationResult unrefined =
+      eadreg::align(scan_planes(tunnel, T_world_source, 1), scan_planes(tunnel, T_world_target, 2), paper);
+  INFO(eadreg::to_string(unrefined.status) << ": " << unrefined.message);
+  CHECK(unrefined.status == Status::degenerate);
+  CHECK(names_the_axis(unrefined.message));
+  CHECK_THAT(unrefined.message, Catch::EndsWith("not checked along it (no dense refinement)"));
 }
 
 TEST_CASE("robustness: tunnel seen by a VLP-16 (stray normals along its axis)", "[robustness]") {

@@ -727,12 +727,11 @@ class Pipeline {
                   " are needed";
       return finish(r, start);
     }
-    // A weak normal direction is left to the pair (the dense verifier's
-    // WeakAxisCheck); without that check it is refused here, as a line or a plane.
-    const bool weak_axis_checked = options.dense.enabled && options.dense.check.weak_axis.enabled;
+    // A weak normal direction is left to the pair: the dense verifier's
+    // WeakAxisCheck, or flag_unchecked_weak_normals() without it.
     for (int c = 0; c < 2; ++c) {
       const CloudDegeneracy& d = (c == 0 ? src : tgt).degeneracy;
-      if (d.degenerate || (d.weak_normals && !weak_axis_checked)) {
+      if (d.degenerate) {
         r.status = Status::degenerate;
         r.message = std::string(c == 0 ? "the source " : "the target ") + d.reason;
         return finish(r, start);
@@ -746,6 +745,7 @@ class Pipeline {
       if (passed) {
         trial.path = RegistrationPath::prior;
         trial.stage_times.push_back({"prior_refine", prior_ms});
+        flag_unchecked_weak_normals(trial, src, tgt);
         return finish(trial, start);
       }
       r.prior_message = std::string(to_string(trial.status)) + (trial.message.empty() ? "" : ": " + trial.message);
@@ -817,7 +817,23 @@ class Pipeline {
     best.stage_times.push_back({"coarse", coarse_ms});
     best.stage_times.push_back({"fine", fine_ms});
     best.stage_times.push_back({options.dense.enabled ? "dense_refine" : "verify", dense_ms});
+    flag_unchecked_weak_normals(best, src, tgt);
     return finish(best, start);
+  }
+
+  /// Without the weak-axis check (no dense refinement, or the check off), an
+  /// answer for a cloud whose normals barely see a direction cannot be
+  /// verified along it: it is returned as `degenerate`, with the cloud's reason.
+  void flag_unchecked_weak_normals(RegistrationResult& r, const CloudFeatures& src, const CloudFeatures& tgt) const {
+    if (options.dense.enabled && options.dense.check.weak_axis.enabled) return;
+    for (int c = 0; c < 2; ++c) {
+      const CloudDegeneracy& d = (c == 0 ? src : tgt).degeneracy;
+      if (!d.weak_normals) continue;
+      r.status = Status::degenerate;
+      r.message = std::string(c == 0 ? "the source " : "the target ") + d.reason + "; not checked along it (" +
+                  (options.dense.enabled ? "the weak-axis check is off" : "no dense refinement") + ")";
+      return;
+    }
   }
 
   /// Coarse stage with K candidates (eq. 3-9), then the fine and dense stages

@@ -31,7 +31,7 @@ struct DenseVerifierOptions {
   double min_weak_direction_support = 0.15;  ///< weak_direction_support() within support_gate_m
   double support_gate_m = 0.3;
   /// Directions of clouds with weak normals (CloudDegeneracy::weak_normals)
-  /// must hold the answer; disabled, such clouds are refused before matching.
+  /// must hold the answer; disabled, the pipeline reports their answers `degenerate`.
   WeakAxisCheckOptions weak_axis{};
   SymmetryCheckOptions symmetry{};  ///< last: better supported than its 90/180-degree turns
 };
