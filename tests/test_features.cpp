@@ -587,6 +587,13 @@ TEST_CASE("degeneracy: lines and planes are degenerate, a tunnel has weak normal
   CHECK(r.shift_invariance > 0.6);
   CHECK(r.weak_normals);
   CHECK_THAT(r.reason, Catch::StartsWith("looks alike shifted 2.0 m along ("));
+  // The same corridor as a cloud in units of 0.5 m (a scene scale of 0.5):
+  // the message speaks metres.
+  eadreg::DegeneracyOptions halves;
+  halves.metres_per_unit = 0.5;
+  const eadreg::CloudDegeneracy r_halves = eadreg::check_degeneracy(eadreg::KdTree3f(to_matrix(room)), halves);
+  CHECK(r_halves.shift_invariance == r.shift_invariance);
+  CHECK_THAT(r_halves.reason, Catch::StartsWith("looks alike shifted 1.0 m along ("));
   eadreg::DegeneracyOptions no_invariance;
   no_invariance.max_shift_invariance = 2.0;
   const eadreg::CloudDegeneracy r_spread_only = eadreg::check_degeneracy(eadreg::KdTree3f(to_matrix(room)), no_invariance);
@@ -594,6 +601,9 @@ TEST_CASE("degeneracy: lines and planes are degenerate, a tunnel has weak normal
   CHECK(r_spread_only.reason.empty());
   eadreg::DegeneracyOptions bad;
   bad.invariance_shift_m = 0.0;
+  CHECK_THROWS_AS(eadreg::check_degeneracy(eadreg::KdTree3f(to_matrix(room)), bad), eadreg::invalid_argument);
+  bad = {};
+  bad.metres_per_unit = 0.0;
   CHECK_THROWS_AS(eadreg::check_degeneracy(eadreg::KdTree3f(to_matrix(room)), bad), eadreg::invalid_argument);
   eadreg::Points3f two(3, 2);
   two.setZero();

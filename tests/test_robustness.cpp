@@ -304,6 +304,19 @@ TEST_CASE("robustness: tunnel (degenerate along its axis)", "[robustness]") {
   CHECK(r.status == Status::degenerate);
   CHECK(names_the_axis(r.message));
   CHECK_THAT(r.message, Catch::Contains("does not come back"));
+  CHECK((r.message.find("; shifted +2.0 m along it") != std::string::npos ||
+         r.message.find("; shifted -2.0 m along it") != std::string::npos));
+  // The same scans in units of 0.5 m at the scene scale 0.5: the same clouds
+  // inside, and the message's lengths in the input's units.
+  eadreg::AlignOptions halves = default_options();
+  halves.pipeline.input.scale.automatic = false;
+  halves.pipeline.input.scale.fixed = 0.5;
+  const RegistrationResult h = eadreg::align(scan_planes(tunnel, T_world_source, 1) * 0.5f,
+                                             scan_planes(tunnel, T_world_target, 2) * 0.5f, halves);
+  INFO(eadreg::to_string(h.status) << ": " << h.message);
+  CHECK(h.status == Status::degenerate);
+  CHECK((h.message.find("; shifted +1.0 m along it") != std::string::npos ||
+         h.message.find("; shifted -1.0 m along it") != std::string::npos));
   eadreg::AlignOptions unchecked = default_options();
   unchecked.pipeline.dense.check.weak_axis.enabled = false;
   const RegistrationResult flagged =

@@ -200,6 +200,13 @@ TEST_CASE("symmetry: furniture breaks the symmetry: the right answer is ok, the 
       CHECK(alt.name.find("wall normal") == std::string::npos);
       CHECK(eadreg::tilt_deg(alt.T_target_source) < 90.0);
     }
+    // In a cloud of 0.5 m units the 1-unit shift is named in metres.
+    eadreg::SymmetryCheckOptions halves;
+    halves.metres_per_unit = 0.5;
+    const eadreg::SymmetryCheckResult named = eadreg::SymmetryCheck(halves).check(c.source, c.T_target_source, tree, c.target_normals);
+    CHECK(std::any_of(named.alternatives.begin(), named.alternatives.end(), [](const eadreg::SymmetryAlternative& alt) {
+      return alt.name.rfind("+0.50 m along", 0) == 0;
+    }));
     for (double deg : {90.0, 180.0, -90.0}) {
       INFO("turned by " << deg);
       const eadreg::SymmetryCheckResult wrong = check.check(c.source, turned(c.T_target_source, deg), tree, c.target_normals);
@@ -306,6 +313,9 @@ TEST_CASE("symmetry: bad input throws eadreg::invalid_argument", "[symmetry]") {
   CHECK_THROWS_AS(eadreg::SymmetryCheck(o).check(c.source, c.T_target_source, tree, c.target_normals), eadreg::invalid_argument);
   o = {};
   o.street_shift_margin = std::nan("");
+  CHECK_THROWS_AS(eadreg::SymmetryCheck(o).check(c.source, c.T_target_source, tree, c.target_normals), eadreg::invalid_argument);
+  o = {};
+  o.metres_per_unit = -1.0;
   CHECK_THROWS_AS(eadreg::SymmetryCheck(o).check(c.source, c.T_target_source, tree, c.target_normals), eadreg::invalid_argument);
   o = {};
   o.max_tilt_deg = 181.0;

@@ -226,6 +226,13 @@ TEST_CASE("weak axis check: a tunnel does not hold a shifted answer, a sparse pa
     CHECK_FALSE(r.ok);
     CHECK(r.worst_return_m > 1.5);
     CHECK_THAT(r.message, Catch::StartsWith("the tunnel's axis; shifted "));
+    // In a cloud of 0.5 m units the message gives the 2-unit shift as 1.0 m.
+    eadreg::WeakAxisCheckOptions halves;
+    halves.metres_per_unit = 0.5;
+    const eadreg::WeakAxisCheckResult h =
+        eadreg::WeakAxisCheck{halves}.check(source, eadreg::Transform::Identity(), tree, normals, {{Eigen::Vector3d::UnitX(), "x"}});
+    CHECK(h.worst_return_m == r.worst_return_m);
+    CHECK((h.message.find("shifted +1.0 m") != std::string::npos || h.message.find("shifted -1.0 m") != std::string::npos));
     // No weak direction: nothing to test.
     const eadreg::WeakAxisCheckResult none = check.check(source, eadreg::Transform::Identity(), tree, normals, {});
     CHECK(none.ok);
@@ -278,6 +285,9 @@ TEST_CASE("weak axis check: bad options and inputs are rejected", "[verifier][we
   CHECK_THROWS_WITH(bad.check(cloud, I, tree, normals, {}), "WeakAxisCheckOptions: need 0 < return_within_m < shift_m");
   bad = {};
   bad.options.threads = 0;
+  CHECK_THROWS_AS(bad.check(cloud, I, tree, normals, {}), eadreg::invalid_argument);
+  bad = {};
+  bad.options.metres_per_unit = std::numeric_limits<double>::infinity();
   CHECK_THROWS_AS(bad.check(cloud, I, tree, normals, {}), eadreg::invalid_argument);
   // The dense verifier validates the options it carries.
   eadreg::DenseVerifier verifier;

@@ -48,6 +48,9 @@ struct DegeneracyOptions {
   /// (docs/robustness.md: 512 against 1024 moves the spread by <= 16%).
   Eigen::Index normal_samples = 512;
   NormalOptions normals{};
+  /// Metres per unit of the clouds, for the lengths in messages only (the
+  /// pipeline's scene scale s: its clouds are the input divided by s).
+  double metres_per_unit = 1.0;
 };
 
 struct CloudDegeneracy {
@@ -105,6 +108,10 @@ inline CloudDegeneracy check_degeneracy(const KdTree3f& tree, const DegeneracyOp
     throw invalid_argument("check_degeneracy: invariance_shift_m, invariance_gate_m and invariance_plane_gate_m must be > 0");
   }
   if (!(options.max_shift_invariance >= 0.0)) throw invalid_argument("check_degeneracy: max_shift_invariance must be >= 0");
+  if (!(options.metres_per_unit > 0.0 && std::isfinite(options.metres_per_unit))) {
+    throw invalid_argument("check_degeneracy: metres_per_unit must be finite and > 0");
+  }
+  const double metres = options.metres_per_unit;
   CloudDegeneracy d;
 
   const Points3d p = points.cast<double>();
@@ -112,8 +119,8 @@ inline CloudDegeneracy check_degeneracy(const KdTree3f& tree, const DegeneracyOp
   const Eigen::Matrix3d covariance = centred * centred.transpose() / static_cast<double>(p.cols());
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> shape(covariance);  // ascending
   for (int k = 0; k < 3; ++k) d.axis_std_m(k) = std::sqrt(std::max(0.0, shape.eigenvalues()(2 - k)));
-  const std::string stds = "standard deviations " + detail::fixed(d.axis_std_m(0), 2) + ", " + detail::fixed(d.axis_std_m(1), 2) + ", " +
-                           detail::fixed(d.axis_std_m(2), 2) + " m";
+  const std::string stds = "standard deviations " + detail::fixed(metres * d.axis_std_m(0), 2) + ", " +
+                           detail::fixed(metres * d.axis_std_m(1), 2) + ", " + detail::fixed(metres * d.axis_std_m(2), 2) + " m";
   if (d.axis_std_m(1) < options.min_axis_std_m) {
     d.degenerate = true;
     d.reason = "is collinear (" + stds + "): rotation about its line and translation along it are unconstrained";
@@ -142,7 +149,7 @@ inline CloudDegeneracy check_degeneracy(const KdTree3f& tree, const DegeneracyOp
                detail::fixed(d.normal_spread, 4) + " < " + detail::fixed(options.min_normal_spread, 4) + ")";
   } else if (d.shift_invariance >= options.max_shift_invariance) {
     d.weak_normals = true;
-    d.reason = "looks alike shifted " + detail::fixed(options.invariance_shift_m, 1) + " m along " + along + " (" +
+    d.reason = "looks alike shifted " + detail::fixed(metres * options.invariance_shift_m, 1) + " m along " + along + " (" +
                detail::fixed(100.0 * d.shift_invariance, 1) + "% of its structure stays on its surfaces, >= " +
                detail::fixed(100.0 * options.max_shift_invariance, 1) + "%): translation along it may be unconstrained";
   }

@@ -293,6 +293,7 @@ CloudFeatures preprocess_cloud(const Points3f& raw, std::uint64_t seed, const Sa
   }
   DegeneracyOptions degeneracy = options.input.degeneracy;
   degeneracy.invariance_shift_m /= scale;  // a shift in metres, whatever the scene's scale
+  degeneracy.metres_per_unit = scale;
   f.degeneracy = check_degeneracy(*f.dense_tree, degeneracy);
   f.preprocess_ms = detail::elapsed_ms(t0);
   return f;
@@ -961,7 +962,9 @@ class Pipeline {
     check.support_gate_m /= scale;
     check.symmetry.threads = options.threads;
     check.symmetry.max_tilt_deg = options.coarse.upright.max_tilt_deg;
+    check.symmetry.metres_per_unit = scale;
     check.weak_axis.threads = options.threads;
+    check.weak_axis.metres_per_unit = scale;
     return check;
   }
 

@@ -86,6 +86,9 @@ struct SymmetryCheckOptions {
   /// OpenMP threads: the alternatives are refined and scored side by side;
   /// any count gives the same result.
   int threads = 1;
+  /// Metres per unit of the clouds, for the lengths in messages only (the
+  /// pipeline's scene scale s: its clouds are the input divided by s).
+  double metres_per_unit = 1.0;
 };
 
 /// One symmetric alternative and its support after the brief refinement.
@@ -194,7 +197,8 @@ class SymmetryCheck {
       const Eigen::Vector3d axis = weight_a < weight_b ? wall_a : wall_b;
       for (double d : shift_lengths) {
         for (double sign : {1.0, -1.0}) {
-          shifts.push_back({(sign > 0 ? "+" : "-") + std::to_string(d).substr(0, 4) + " m along the less constrained wall axis",
+          shifts.push_back({(sign > 0 ? "+" : "-") + std::to_string(options.metres_per_unit * d).substr(0, 4) +
+                                " m along the less constrained wall axis",
                             sign * d * axis});
         }
       }
@@ -296,6 +300,9 @@ class SymmetryCheck {
     }
     if (o.threads < 1) throw invalid_argument("SymmetryCheckOptions: threads must be >= 1");
     require_valid(UprightPriorOptions{o.max_tilt_deg}, "SymmetryCheckOptions");
+    if (!(o.metres_per_unit > 0.0 && std::isfinite(o.metres_per_unit))) {
+      throw invalid_argument("SymmetryCheckOptions: metres_per_unit must be finite and > 0");
+    }
     if (o.refine_iterations < 0) throw invalid_argument("SymmetryCheckOptions: refine_iterations must be >= 0");
     if (!(o.refine_start_gate_m > 0.0) || !(o.refine_final_gate_m > 0.0) || o.refine_final_gate_m > o.refine_start_gate_m) {
       throw invalid_argument("SymmetryCheckOptions: need 0 < refine_final_gate_m <= refine_start_gate_m");

@@ -39,6 +39,9 @@ struct WeakAxisCheckOptions {
   double refine_final_gate_m = 0.3;
   /// OpenMP threads: the shifts are refined side by side; any count gives the same result.
   int threads = 1;
+  /// Metres per unit of the clouds, for the lengths in messages only (the
+  /// pipeline's scene scale s: its clouds are the input divided by s).
+  double metres_per_unit = 1.0;
 };
 
 /// A direction to test, with what makes it weak (said in the message).
@@ -74,6 +77,9 @@ class WeakAxisCheck {
       throw invalid_argument("WeakAxisCheckOptions: need 0 < refine_final_gate_m <= refine_start_gate_m");
     }
     if (o.threads < 1) throw invalid_argument("WeakAxisCheckOptions: threads must be >= 1");
+    if (!(o.metres_per_unit > 0.0 && std::isfinite(o.metres_per_unit))) {
+      throw invalid_argument("WeakAxisCheckOptions: metres_per_unit must be finite and > 0");
+    }
   }
 
   /// Shifts T_target_source by +-shift_m along each of `directions` and
@@ -116,7 +122,8 @@ class WeakAxisCheck {
       std::snprintf(text, sizeof text,
                     "; shifted %s%.1f m along it, the answer refines to %.2f m from itself and does not come back: "
                     "nothing in the scene holds it there",
-                    s % 2 == 0 ? "+" : "-", options.shift_m, result.worst_return_m);
+                    s % 2 == 0 ? "+" : "-", options.metres_per_unit * options.shift_m,
+                    options.metres_per_unit * result.worst_return_m);
       result.message = directions[s / 2].why + text;
     }
     return result;
