@@ -29,6 +29,7 @@
 #include <eadreg/sim/simulator.hpp>
 
 #include "fixture_model.hpp"
+#include "indoor_walk.hpp"
 #include "temp_dir.hpp"
 
 namespace {
@@ -945,12 +946,7 @@ TEST_CASE("scale: an indoor handheld walk is registered at its scale, pair and o
   // the scale rule by the shipped model, and Odometry keeps the first
   // frame's scale for the frames after it. A corridor may leave one step
   // ambiguous (an honest refusal); none may be ok and wrong.
-  eadreg::sim::SimConfig cfg;
-  cfg.seed = 8005;
-  cfg.style = eadreg::sim::SceneStyle::indoor;
-  cfg.trajectory = eadreg::sim::TrajectoryKind::handheld;
-  cfg.sensor = eadreg::sim::SensorKind::hdl64e;
-  eadreg::sim::Simulator sim(cfg);
+  eadreg::sim::Simulator sim(eadreg_test::indoor_handheld(8005, eadreg::sim::SensorKind::hdl64e));
   const eadreg::ModelPipeline pipeline(shipped_model());
   const eadreg::ModelPipeline outdoor_only(shipped_model(), fixed_scale(1.0));
   eadreg::Odometry<eadreg::ModelPipeline> odometry(pipeline);
@@ -991,12 +987,7 @@ TEST_CASE("robustness: a refinement still moving when its iterations run out goe
   // (0.29 m, 7.4 deg off) tilt and height slide together down a slow valley;
   // 20 iterations stopped 0.39 m off, still moving, and that answer passed
   // every final check. The refinement goes on while it has not converged.
-  eadreg::sim::SimConfig cfg;
-  cfg.seed = 8601;
-  cfg.style = eadreg::sim::SceneStyle::indoor;
-  cfg.trajectory = eadreg::sim::TrajectoryKind::handheld;
-  cfg.sensor = eadreg::sim::SensorKind::hdl64e;
-  eadreg::sim::Simulator sim(cfg);
+  eadreg::sim::Simulator sim(eadreg_test::indoor_handheld(8601, eadreg::sim::SensorKind::hdl64e));
   const eadreg::sim::SimulatedScan source = sim.scan(4), target = sim.scan(14);
   const Transform truth = sim.T_world_sensor(14).inverse() * sim.T_world_sensor(4);
 

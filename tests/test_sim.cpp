@@ -15,8 +15,10 @@
 #include "eadreg/search/kdtree.hpp"
 #include "eadreg/sim/kitti_writer.hpp"
 #include "eadreg/sim/simulator.hpp"
+#include "indoor_walk.hpp"
 
 namespace sim = eadreg::sim;
+using eadreg_test::indoor_handheld;
 
 namespace {
 
@@ -359,15 +361,6 @@ TEST_CASE("sim: a written sequence reads back through the KITTI reader with the 
 // --- indoor scenes and the handheld trajectory ---------------------------------
 
 namespace {
-
-sim::SimConfig indoor_handheld(std::uint64_t seed, sim::SensorKind sensor) {
-  sim::SimConfig cfg;
-  cfg.seed = seed;
-  cfg.style = sim::SceneStyle::indoor;
-  cfg.trajectory = sim::TrajectoryKind::handheld;
-  cfg.sensor = sensor;
-  return cfg;
-}
 
 // True when the point lies inside the primitive (at its reference time).
 bool inside(const sim::Primitive& p, const Eigen::Vector3d& q) {
