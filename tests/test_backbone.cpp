@@ -118,6 +118,32 @@ TEST_CASE("BackboneNet's batched forward equals the per-neighbour evaluation", "
   CHECK(ours.sigma.minCoeff() > 0.001f);
 }
 
+TEST_CASE("backbone_graph gives the same graph from a tree in leaf order", "[backbone]") {
+  // The pipeline's trees store their points in leaf order, and the graph then
+  // walks the candidates in the dense cloud's order; a plain tree over the
+  // same points walks them in 1 m cells. The tables must not depend on it.
+  const std::unique_ptr<eadreg::KdTree3f> leaf_ordered = eadreg::spatially_ordered_tree(random_cloud(3000, 6));
+  REQUIRE(leaf_ordered->in_leaf_order());
+  const eadreg::Points3f& dense = leaf_ordered->points();
+  const eadreg::KdTree3f plain(dense);
+  REQUIRE_FALSE(plain.in_leaf_order());
+  const eadreg::BackboneGraph walked = eadreg::backbone_graph(dense, *leaf_ordered, 400, 16, 8);
+  const eadreg::BackboneGraph cells = eadreg::backbone_graph(dense, plain, 400, 16, 8);
+  CHECK(walked.candidates == cells.candidates);
+  CHECK((walked.local == cells.local));
+  CHECK((walked.local_squared_distances == cells.local_squared_distances));
+  CHECK((walked.context == cells.context));
+  // Each candidate's context starts with itself and is nearest first.
+  for (Eigen::Index i = 0; i < 400; ++i) {
+    CHECK(walked.context(0, i) == static_cast<std::uint32_t>(i));
+    const Eigen::Vector3f c = walked.candidate_points.col(i);
+    for (Eigen::Index r = 1; r < 8; ++r) {
+      CHECK((walked.candidate_points.col(walked.context(r - 1, i)) - c).squaredNorm() <=
+            (walked.candidate_points.col(walked.context(r, i)) - c).squaredNorm());
+    }
+  }
+}
+
 TEST_CASE("BackboneNet rejects tensors that do not form its architecture", "[backbone]") {
   const auto without = [](const std::string& drop) {
     eadreg::WeightsFile full, w;

@@ -78,6 +78,30 @@ TEST_CASE("KdTree3f kNN matches brute force", "[search][kdtree]") {
   CHECK(nearest.second == 0.0f);
 }
 
+TEST_CASE("KdTree3f::knn_batch answers the same in any query order it is given", "[search][kdtree]") {
+  std::mt19937_64 rng(23);
+  const eadreg::Points3f cloud = random_cloud(2000, 20.0f, rng);
+  const eadreg::Points3f queries = random_cloud(300, 20.0f, rng);
+  const eadreg::KdTree3f tree(cloud);
+  Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic> by_cells, given;
+  Eigen::MatrixXf d_cells, d_given;
+  tree.knn_batch(queries, 12, by_cells, d_cells);
+  std::vector<Eigen::Index> reversed(300);
+  for (Eigen::Index j = 0; j < 300; ++j) reversed[static_cast<std::size_t>(j)] = 299 - j;
+  tree.knn_batch(queries, 12, given, d_given, &reversed);
+  CHECK((given == by_cells));
+  CHECK((d_given == d_cells));
+  // Anything but a permutation of the columns would leave some unanswered.
+  std::vector<Eigen::Index> repeated = reversed;
+  repeated[7] = repeated[8];
+  std::vector<Eigen::Index> short_order(reversed.begin(), reversed.end() - 1);
+  std::vector<Eigen::Index> outside = reversed;
+  outside[0] = 300;
+  for (const auto* bad : {&repeated, &short_order, &outside}) {
+    CHECK_THROWS_WITH(tree.knn_batch(queries, 12, given, d_given, bad), Catch::Contains("not a permutation of the 300"));
+  }
+}
+
 TEST_CASE("KdTree3f handles duplicate points (ties) and small trees", "[search][kdtree]") {
   std::mt19937_64 rng(22);
   // Every point four times: neighbours tie in groups of four.

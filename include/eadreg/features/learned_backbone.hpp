@@ -6,7 +6,9 @@
 // w = 1/(σ + 1e-5) (paper §3.1); a superpoint's descriptor is its
 // candidate's and its u (eq. 5) is σ.
 #include <chrono>
+#include <algorithm>
 #include <memory>
+#include <numeric>
 #include <string>
 #include <vector>
 
@@ -45,12 +47,37 @@ inline BackboneGraph backbone_graph(const Points3f& dense, const KdTree3f& tree,
   BackboneGraph g;
   g.candidates = weighted_farthest_point_sampling(dense, nullptr, candidates,
                                                   tree.in_leaf_order() ? PointOrder::spatial : PointOrder::any);
-  g.candidate_points.resize(3, static_cast<Eigen::Index>(candidates));
-  for (std::size_t i = 0; i < candidates; ++i) g.candidate_points.col(static_cast<Eigen::Index>(i)) = dense.col(g.candidates[i]);
-  tree.knn_batch(g.candidate_points, local_k, g.local, g.local_squared_distances);
-  const KdTree3f candidate_tree(g.candidate_points);
+  const auto m = static_cast<Eigen::Index>(candidates);
+  g.candidate_points.resize(3, m);
+  for (Eigen::Index i = 0; i < m; ++i) g.candidate_points.col(i) = dense.col(g.candidates[static_cast<std::size_t>(i)]);
+  // A spatial walk through the candidates (FPS order jumps across the
+  // scene): in a leaf-ordered tree, the dense cloud's own order. Both
+  // searches below run along it; their answers do not depend on it.
+  std::vector<Eigen::Index> walk;
+  if (tree.in_leaf_order()) {
+    walk.resize(candidates);
+    std::iota(walk.begin(), walk.end(), Eigen::Index{0});
+    std::sort(walk.begin(), walk.end(), [&g](Eigen::Index a, Eigen::Index b) {
+      return g.candidates[static_cast<std::size_t>(a)] < g.candidates[static_cast<std::size_t>(b)];
+    });
+  } else {
+    walk = detail::spatial_order(g.candidate_points, 1.0f);
+  }
+  tree.knn_batch(g.candidate_points, local_k, g.local, g.local_squared_distances, &walk);
+  // The candidates' own tree, built on them in walk order (~15% faster to
+  // build and to query), its indices then mapped back to the candidates'.
+  const KdTree3f candidate_tree(Points3f(g.candidate_points(Eigen::all, walk)));
+  std::vector<Eigen::Index> identity(candidates);
+  std::iota(identity.begin(), identity.end(), Eigen::Index{0});
+  NeighbourTable context_in_walk;
   Eigen::MatrixXf context_d2;
-  candidate_tree.knn_batch(g.candidate_points, context_k, g.context, context_d2);
+  candidate_tree.knn_batch(candidate_tree.points(), context_k, context_in_walk, context_d2, &identity);
+  g.context.resize(context_in_walk.rows(), m);
+  for (Eigen::Index i = 0; i < m; ++i) {
+    for (Eigen::Index r = 0; r < context_in_walk.rows(); ++r) {
+      g.context(r, walk[static_cast<std::size_t>(i)]) = static_cast<std::uint32_t>(walk[context_in_walk(r, i)]);
+    }
+  }
   return g;
 }
 

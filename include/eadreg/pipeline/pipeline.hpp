@@ -1046,9 +1046,12 @@ class Pipeline {
   /// support; stable, so ties keep the clique order.
   void rank_by_support(std::vector<Transform>& answers, const Points3f& source_superpoints,
                        const CloudFeatures& tgt) const {
+    // The superpoints in FPS order jump across the scene; in 1 m cells their
+    // searches walk the tree in turn. The supports are counts, the same in any order.
+    const Points3f walked = source_superpoints(Eigen::all, detail::spatial_order(source_superpoints, 1.0f));
     std::vector<std::pair<double, double>> key(answers.size());
     parallel_for(options.threads, static_cast<std::ptrdiff_t>(answers.size()), [&](std::ptrdiff_t h) {
-      const AnswerSupport s = answer_support(source_superpoints, answers[static_cast<std::size_t>(h)], tgt.refinement_tree(),
+      const AnswerSupport s = answer_support(walked, answers[static_cast<std::size_t>(h)], tgt.refinement_tree(),
                                              tgt.refinement_normals, tgt.weak_direction, options.coarse.support_gate_m);
       key[static_cast<std::size_t>(h)] = {s.structure * s.weak_direction, s.structure};
     });

@@ -118,9 +118,11 @@ class KdTree3f {
 
   /// kNN for every column of `queries`: k x M index and squared-distance
   /// matrices (column j answers query j). Requires k <= size() and finite
-  /// queries.
+  /// queries. `query_order`, when given, is a permutation of the columns to
+  /// run the queries in (a spatial walk the caller knows); the answers are
+  /// the same in any order.
   void knn_batch(const Points3f& queries, std::size_t k, Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic>& indices,
-                 Eigen::MatrixXf& squared_distances) const {
+                 Eigen::MatrixXf& squared_distances, const std::vector<Eigen::Index>* query_order = nullptr) const {
     if (k == 0 || static_cast<Eigen::Index>(k) > size()) {
       throw invalid_argument("KdTree3f::knn_batch: k=" + std::to_string(k) + " must be in [1, " +
                              std::to_string(size()) + "]");
@@ -133,10 +135,24 @@ class KdTree3f {
         throw invalid_argument("KdTree3f::knn_batch: query " + std::to_string(j) + " has a NaN or infinite coordinate");
       }
     }
+    if (query_order != nullptr) {
+      std::vector<bool> seen(static_cast<std::size_t>(queries.cols()), false);
+      bool permutation = query_order->size() == seen.size();
+      for (std::size_t i = 0; permutation && i < query_order->size(); ++i) {
+        const Eigen::Index j = (*query_order)[i];
+        permutation = j >= 0 && j < queries.cols() && !seen[static_cast<std::size_t>(j)];
+        if (permutation) seen[static_cast<std::size_t>(j)] = true;
+      }
+      if (!permutation) {
+        throw invalid_argument("KdTree3f::knn_batch: the query order is not a permutation of the " +
+                               std::to_string(queries.cols()) + " queries");
+      }
+    }
     // Queries in the order of 1 m cells walk the same part of the tree one
     // after another (~10% faster for FPS-ordered queries); each column's
     // answer depends on its query alone.
-    for (const Eigen::Index j : detail::spatial_order(queries, 1.0f)) {
+    const std::vector<Eigen::Index> cells = query_order != nullptr ? std::vector<Eigen::Index>{} : detail::spatial_order(queries, 1.0f);
+    for (const Eigen::Index j : query_order != nullptr ? *query_order : cells) {
       index_->knnSearch(queries.col(j).data(), k, indices.col(j).data(), squared_distances.col(j).data());
     }
   }
