@@ -1,6 +1,7 @@
 // Dense point-to-plane refinement (solver/point_to_plane_icp.hpp) and the
 // support measures of an answer (solver/support.hpp).
 #include <cmath>
+#include <limits>
 
 #include <catch2/catch.hpp>
 
@@ -151,6 +152,35 @@ TEST_CASE("PointToPlaneIcp: iterating on a subset of the source ends on every po
   CHECK(sub.inlier_ratio == Approx(full.inlier_ratio).margin(0.01));
   CHECK(sub.structure_ratio == Approx(full.structure_ratio).margin(0.01));
   CHECK(sub.information.trace() == Approx(full.information.trace()).epsilon(0.1));
+
+  // After the subset has converged, the whole-cloud tolerances end it: any
+  // step ends it at once (one iteration on every point), none never does.
+  PointToPlaneIcpOptions any_step = subset, no_step = subset;
+  any_step.whole_cloud_convergence_rotation = any_step.whole_cloud_convergence_translation = 1e9;
+  no_step.whole_cloud_convergence_rotation = no_step.whole_cloud_convergence_translation = 0.0;
+  const PointToPlaneIcpResult at_once = PointToPlaneIcp(any_step).refine(source, tree, normals, T_start);
+  const PointToPlaneIcpResult never = PointToPlaneIcp(no_step).refine(source, tree, normals, T_start);
+  CHECK(at_once.converged);
+  CHECK(at_once.iterations <= sub.iterations);
+  CHECK(at_once.correspondences > 0.95 * static_cast<double>(source.cols()));
+  CHECK(at_once.T_target_source.topRightCorner<3, 1>().norm() < 0.02);
+  CHECK_FALSE(never.converged);
+  CHECK(never.iterations == subset.max_iterations);
+  // Without a subset the whole-cloud tolerances play no part.
+  PointToPlaneIcpOptions all_any = all_points;
+  all_any.whole_cloud_convergence_rotation = all_any.whole_cloud_convergence_translation = 1e9;
+  const PointToPlaneIcpResult full_any = PointToPlaneIcp(all_any).refine(source, tree, normals, T_start);
+  CHECK(full_any.iterations == full.iterations);
+  CHECK((full_any.T_target_source == full.T_target_source));
+  // Tolerances must be finite and >= 0.
+  for (const double bad : {-1e-3, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+    PointToPlaneIcpOptions o = subset;
+    o.whole_cloud_convergence_translation = bad;
+    CHECK_THROWS_WITH(PointToPlaneIcp(o).refine(source, tree, normals, T_start), Catch::Contains("finite and >= 0"));
+    o = subset;
+    o.convergence_rotation = bad;
+    CHECK_THROWS_WITH(PointToPlaneIcp(o).refine(source, tree, normals, T_start), Catch::Contains("finite and >= 0"));
+  }
 }
 
 TEST_CASE("weak_direction_support: a shift along a straight street keeps its walls but not its kerb boxes", "[icp]") {

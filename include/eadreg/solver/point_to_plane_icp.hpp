@@ -33,6 +33,13 @@ struct PointToPlaneIcpOptions {
   /// all). The last iteration uses every point, so the ratios, the
   /// degeneracy test and the information describe the whole cloud.
   int max_source_points = 2048;
+  /// Once the subset has converged, the iterations on every point end at a
+  /// step below these. Their first step mostly carries the subset's answer
+  /// over to the whole cloud's; a second one, which the subset's
+  /// tolerances above ask for, buys ~0.3 mm on KITTI at a whole-cloud
+  /// search (docs/pipeline.md). Set them to the values above for that.
+  double whole_cloud_convergence_rotation = 5e-4;     ///< radians per iteration
+  double whole_cloud_convergence_translation = 5e-3;  ///< metres per iteration
   /// OpenMP threads for the correspondence search. The sums are taken over
   /// fixed blocks of points in a fixed order, so any count gives the same answer.
   int threads = 1;
@@ -47,7 +54,8 @@ struct PointToPlaneIcpOptions {
 struct PointToPlaneIcpResult {
   Transform T_target_source = Transform::Identity();
   int iterations = 0;
-  /// The last step was below both convergence thresholds (on every point).
+  /// The last step, on every point, was below both convergence thresholds
+  /// (the whole-cloud ones after a converged subset).
   /// False when the iterations ran out while the pose was still moving: a
   /// slow valley, not an answer (docs/result.md).
   bool converged = false;
@@ -97,6 +105,13 @@ class PointToPlaneIcp {
     }
     if (!T_target_source_initial.allFinite()) throw invalid_argument("PointToPlaneIcp: initial transform is not finite");
     if (options.threads < 1) throw invalid_argument("PointToPlaneIcp: threads must be >= 1");
+    for (const double tolerance : {options.convergence_rotation, options.convergence_translation,
+                                   options.whole_cloud_convergence_rotation, options.whole_cloud_convergence_translation}) {
+      if (!(tolerance >= 0.0 && std::isfinite(tolerance))) {
+        throw invalid_argument("PointToPlaneIcp: convergence tolerances must be finite and >= 0, found " +
+                               std::to_string(tolerance));
+      }
+    }
     const Points3d source_d = source.cast<double>();
     const Points3f& target = target_tree.points();
     PointToPlaneIcpResult result;
@@ -120,7 +135,7 @@ class PointToPlaneIcp {
     // next search from the start, which finds the same nearest point with
     // fewer subtrees visited.
     std::vector<std::uint32_t> previous_match(static_cast<std::size_t>(n_source), kNoMatch);
-    bool last = false;
+    bool last = false, subset_converged = false;
     for (int it = 0; it < iterations; ++it) {
       last = last || it == iterations - 1 || subset_stride == 1;
       const Eigen::Index stride = last ? 1 : subset_stride;
@@ -167,14 +182,18 @@ class PointToPlaneIcp {
       step.topRightCorner<3, 1>() = delta.tail<3>();
       T = step * T;
       gate = std::max(options.final_correspondence_distance, gate * shrink);
-      const bool converged = angle < options.convergence_rotation && delta.tail<3>().norm() < options.convergence_translation;
+      const double moved = delta.tail<3>().norm();
+      const bool converged = subset_converged ? angle < options.whole_cloud_convergence_rotation &&
+                                                    moved < options.whole_cloud_convergence_translation
+                                              : angle < options.convergence_rotation && moved < options.convergence_translation;
       if (converged && last) {
         result.converged = true;
         break;
       }
-      // Converged on the subset: one more iteration, on every point at the final gate.
+      // Converged on the subset: on to every point, at the final gate.
       if (converged) {
         last = true;
+        subset_converged = true;
         gate = options.final_correspondence_distance;
       }
     }
