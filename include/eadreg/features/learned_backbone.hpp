@@ -5,8 +5,8 @@
 // superpoints of every level by weighted FPS over the candidates with
 // w = 1/(σ + 1e-5) (paper §3.1); a superpoint's descriptor is its
 // candidate's and its u (eq. 5) is σ.
-#include <chrono>
 #include <algorithm>
+#include <chrono>
 #include <memory>
 #include <numeric>
 #include <string>
@@ -64,7 +64,7 @@ inline BackboneGraph backbone_graph(const Points3f& dense, const KdTree3f& tree,
     walk = detail::spatial_order(g.candidate_points, 1.0f);
   }
   tree.knn_batch(g.candidate_points, local_k, g.local, g.local_squared_distances, &walk);
-  // The candidates' own tree, built on them in walk order (~15% faster to
+  // The candidates' own tree, built on them in walk order (~13% faster to
   // build and to query), its indices then mapped back to the candidates'.
   const KdTree3f candidate_tree(Points3f(g.candidate_points(Eigen::all, walk)));
   std::vector<Eigen::Index> identity(candidates);
