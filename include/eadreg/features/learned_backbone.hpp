@@ -64,18 +64,17 @@ inline BackboneGraph backbone_graph(const Points3f& dense, const KdTree3f& tree,
     walk = detail::spatial_order(g.candidate_points, 1.0f);
   }
   tree.knn_batch(g.candidate_points, local_k, g.local, g.local_squared_distances, &walk);
-  // The candidates' own tree, built on them in walk order (~13% faster to
-  // build and to query), its indices then mapped back to the candidates'.
+  // The candidates' own tree, built on them in walk order and queried in
+  // it (~13% faster to build and to query); its indices are walk positions.
   const KdTree3f candidate_tree(Points3f(g.candidate_points(Eigen::all, walk)));
-  std::vector<Eigen::Index> identity(candidates);
-  std::iota(identity.begin(), identity.end(), Eigen::Index{0});
-  NeighbourTable context_in_walk;
-  Eigen::MatrixXf context_d2;
-  candidate_tree.knn_batch(candidate_tree.points(), context_k, context_in_walk, context_d2, &identity);
-  g.context.resize(context_in_walk.rows(), m);
+  g.context.resize(static_cast<Eigen::Index>(context_k), m);
+  std::vector<std::uint32_t> near(context_k);
+  std::vector<float> near_d2(context_k);
   for (Eigen::Index i = 0; i < m; ++i) {
-    for (Eigen::Index r = 0; r < context_in_walk.rows(); ++r) {
-      g.context(r, walk[static_cast<std::size_t>(i)]) = static_cast<std::uint32_t>(walk[context_in_walk(r, i)]);
+    candidate_tree.knn(candidate_tree.points().col(i), context_k, near.data(), near_d2.data());
+    const Eigen::Index candidate = walk[static_cast<std::size_t>(i)];
+    for (std::size_t r = 0; r < context_k; ++r) {
+      g.context(static_cast<Eigen::Index>(r), candidate) = static_cast<std::uint32_t>(walk[near[r]]);
     }
   }
   return g;

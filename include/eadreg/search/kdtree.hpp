@@ -151,7 +151,8 @@ class KdTree3f {
     // Queries in the order of 1 m cells walk the same part of the tree one
     // after another (~10% faster for FPS-ordered queries); each column's
     // answer depends on its query alone.
-    const std::vector<Eigen::Index> cells = query_order != nullptr ? std::vector<Eigen::Index>{} : detail::spatial_order(queries, 1.0f);
+    std::vector<Eigen::Index> cells;
+    if (query_order == nullptr) cells = detail::spatial_order(queries, 1.0f);
     for (const Eigen::Index j : query_order != nullptr ? *query_order : cells) {
       index_->knnSearch(queries.col(j).data(), k, indices.col(j).data(), squared_distances.col(j).data());
     }
