@@ -546,6 +546,25 @@ TEST_CASE("normals_from_knn: the k-d tree's neighbourhoods from a k-nearest tabl
   CHECK_THROWS_AS(eadreg::normals_from_knn(dense.leftCols(10), queries, knn, d2, options), eadreg::invalid_argument);
 }
 
+TEST_CASE("principal_stds of a rotated box far from the origin are its axes' standard deviations", "[features][degeneracy]") {
+  // Uniform on a box of sides 40, 6 and 0.02 m (std = side / sqrt(12)),
+  // turned and 900 m away: the one-pass moments must not lose the thin axis.
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> unit(-0.5f, 0.5f);
+  const Eigen::Matrix3f R = Eigen::AngleAxisf(0.7f, Eigen::Vector3f(1, 2, 3).normalized()).toRotationMatrix();
+  const Eigen::Vector3f offset(600.0f, -650.0f, 80.0f);
+  eadreg::Points3f cloud(3, 200000);
+  for (Eigen::Index i = 0; i < cloud.cols(); ++i) {
+    cloud.col(i) = R * Eigen::Vector3f(40.0f * unit(rng), 6.0f * unit(rng), 0.02f * unit(rng)) + offset;
+  }
+  const Eigen::Vector3d stds = eadreg::principal_stds(cloud);
+  const double root12 = std::sqrt(12.0);
+  CHECK(stds(0) == Approx(0.02 / root12).epsilon(0.02));
+  CHECK(stds(1) == Approx(6.0 / root12).epsilon(0.01));
+  CHECK(stds(2) == Approx(40.0 / root12).epsilon(0.01));
+  CHECK(eadreg::principal_stds(eadreg::Points3f(3, 0)).isZero());
+}
+
 TEST_CASE("degeneracy: lines and planes are degenerate, a tunnel has weak normals, a closed corridor only its shift invariance", "[features][degeneracy]") {
   std::vector<Eigen::Vector3f> line, plane, tunnel, room;
   for (int i = 0; i < 300; ++i) line.emplace_back(0.1f * static_cast<float>(i), 0.05f * static_cast<float>(i), 0.0f);

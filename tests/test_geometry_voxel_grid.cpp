@@ -208,15 +208,18 @@ TEST_CASE("voxel_grid accepts user clouds and voxel_downsample returns the point
 TEST_CASE("voxel_grid rejects bad input", "[geometry][voxel][errors]") {
   const eadreg::Points3f cloud = random_cloud(10, 1.0f, 6);
   CHECK_THROWS_AS(eadreg::voxel_grid(eadreg::Points3f(3, 0)), eadreg::invalid_argument);
+  CHECK_THROWS_WITH(eadreg::voxel_grid(eadreg::Points3f(3, 0)), Catch::Contains("at least 1 points"));
   for (double bad : {0.0, -0.3, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
     CHECK_THROWS_AS(eadreg::voxel_grid(cloud, {bad, eadreg::VoxelMode::first}), eadreg::invalid_argument);
   }
   eadreg::Points3f nan_cloud = cloud;
   nan_cloud(1, 4) = std::numeric_limits<float>::quiet_NaN();
   CHECK_THROWS_AS(eadreg::voxel_grid(nan_cloud), eadreg::invalid_argument);
+  CHECK_THROWS_WITH(eadreg::voxel_grid(nan_cloud), Catch::Contains("point 4 has a NaN or infinite coordinate"));
   eadreg::Points3f inf_cloud = cloud;
   inf_cloud(2, 7) = -std::numeric_limits<float>::infinity();
   CHECK_THROWS_AS(eadreg::voxel_grid(inf_cloud), eadreg::invalid_argument);
+  CHECK_THROWS_WITH(eadreg::voxel_grid(inf_cloud), Catch::Contains("point 7 has a NaN or infinite coordinate"));
 
   // 1e6 m at 0.3 m is 3.3e6 voxels along x, more than 2^21.
   eadreg::Points3f wide(3, 2);

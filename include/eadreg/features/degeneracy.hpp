@@ -67,6 +67,26 @@ struct CloudDegeneracy {
   std::string reason;  ///< what is or may be unconstrained, when degenerate or weak_normals
 };
 
+/// Standard deviations of a cloud along its principal axes, ascending (m).
+inline Eigen::Vector3d principal_stds(const Points3f& cloud) {
+  if (cloud.cols() == 0) return Eigen::Vector3d::Zero();
+  // One streaming pass of moments about the first point, which keeps them
+  // small enough that E[d dT] - E[d] E[d]T agrees with a two-pass scatter to
+  // ~1e-12 relative, in half its time (bench/README.md, speed round 13).
+  const Eigen::Vector3d reference = cloud.col(0).cast<double>();
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+  for (Eigen::Index i = 0; i < cloud.cols(); ++i) {
+    const Eigen::Vector3d d = cloud.col(i).cast<double>() - reference;
+    sum += d;
+    scatter.noalias() += d * d.transpose();
+  }
+  const double n = static_cast<double>(cloud.cols());
+  const Eigen::Vector3d mean = sum / n;
+  const Eigen::Matrix3d covariance = scatter / n - mean * mean.transpose();
+  return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(covariance, Eigen::EigenvaluesOnly).eigenvalues().cwiseMax(0.0).cwiseSqrt();
+}
+
 namespace detail {
 inline std::string fixed(double value, int decimals) {
   char buffer[64];
@@ -114,11 +134,7 @@ inline CloudDegeneracy check_degeneracy(const KdTree3f& tree, const DegeneracyOp
   const double metres = options.metres_per_unit;
   CloudDegeneracy d;
 
-  const Points3d p = points.cast<double>();
-  const Points3d centred = p.colwise() - p.rowwise().mean();
-  const Eigen::Matrix3d covariance = centred * centred.transpose() / static_cast<double>(p.cols());
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> shape(covariance);  // ascending
-  for (int k = 0; k < 3; ++k) d.axis_std_m(k) = std::sqrt(std::max(0.0, shape.eigenvalues()(2 - k)));
+  d.axis_std_m = principal_stds(points).reverse();
   const std::string stds = "standard deviations " + detail::fixed(metres * d.axis_std_m(0), 2) + ", " +
                            detail::fixed(metres * d.axis_std_m(1), 2) + ", " + detail::fixed(metres * d.axis_std_m(2), 2) + " m";
   if (d.axis_std_m(1) < options.min_axis_std_m) {

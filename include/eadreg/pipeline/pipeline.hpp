@@ -228,22 +228,6 @@ struct has_compute_levels<T, std::void_t<decltype(std::declval<const T&>().compu
     : std::true_type {};
 }  // namespace detail
 
-/// Standard deviations of a cloud along its principal axes, ascending (m).
-inline Eigen::Vector3d principal_stds(const Points3f& cloud) {
-  if (cloud.cols() == 0) return Eigen::Vector3d::Zero();
-  // Two streaming passes: a whole-cloud matrix product with copies took ~30 ms per KITTI scan.
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  for (Eigen::Index i = 0; i < cloud.cols(); ++i) sum += cloud.col(i).cast<double>();
-  const Eigen::Vector3d mean = sum / static_cast<double>(cloud.cols());
-  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
-  for (Eigen::Index i = 0; i < cloud.cols(); ++i) {
-    const Eigen::Vector3d d = cloud.col(i).cast<double>() - mean;
-    scatter.noalias() += d * d.transpose();
-  }
-  const Eigen::Matrix3d covariance = scatter / static_cast<double>(cloud.cols());
-  return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(covariance, Eigen::EigenvaluesOnly).eigenvalues().cwiseMax(0.0).cwiseSqrt();
-}
-
 /// The scale s of PipelineOptions::input.scale for a scene whose largest
 /// principal standard deviation is `largest_std_m`.
 inline double scene_scale(double largest_std_m, const SceneScaleOptions& o) {
