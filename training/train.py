@@ -124,7 +124,7 @@ def run_batch(nets, batch, cfg, schedule, generator, train):
     if not train:
         for level in levels[1:]:
             R, t = fine_stage(fine_net, batch, level, cfg['K_fine'], R, t, schedule, cfg['time_dim'], cfg['logit_scale'],
-                              cfg['steps'], generator=generator)
+                              cfg['steps'], generator=generator, geometry=cfg.get('fine_geometry', 'rebuilt'))
         return loss, (c['R'].detach(), c['t'].detach()), (R, t)
     # Diffusion training (eq. 20): each pair's fine stage starts from its
     # coarse answer or, with probability `teacher`, from a perturbed truth.
@@ -135,7 +135,8 @@ def run_batch(nets, batch, cfg, schedule, generator, train):
     fine_terms = []
     for level in levels[1:]:
         out = fine_diffusion_step(fine_net, batch, level, cfg['K_fine'], R, t, schedule, cfg['time_dim'],
-                                  cfg['logit_scale'], generator, cfg['c_gt'], cfg['own_state'])
+                                  cfg['logit_scale'], generator, cfg['c_gt'], cfg['own_state'],
+                                  cfg.get('fine_geometry', 'rebuilt'))
         fine_terms.append(fine_losses(out, batch, level, cfg, R_gt, t_gt))
         R, t = out['R'].detach(), out['t'].detach()
     loss = loss + sum(fine_terms) / len(fine_terms)

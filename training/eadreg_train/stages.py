@@ -9,6 +9,12 @@ from .geometry import weighted_kabsch
 
 # What F_f sees as C_t: the real DDIM state, or the two ablations that blind it.
 FINE_STATES = ('real', 'zero', 'noise')
+# Where F_G^t comes from at each step of a level: 'rebuilt' from the source
+# warped by the accumulated transform (Algorithm 1 as shipped, eq. 13, 15),
+# or 'fixed' at the level's start, so that only C_t carries the steps'
+# progress (a training-side ablation, docs/ablations.md; the C++ refiner
+# runs 'rebuilt').
+FINE_GEOMETRIES = ('rebuilt', 'fixed')
 
 
 def _level_inputs(batch, level):
@@ -80,13 +86,17 @@ def fine_step(net, batch, level, idx, R, t, c_t, t_steps, E, logit_scale):
 
 
 def fine_stage(net, batch, level, K, R, t, schedule, E, logit_scale, S, eta=0.0, generator=None, on_step=None,
-               state='real'):
+               state='real', geometry='rebuilt'):
     """Algorithm 1 at one fine level, starting from (R, t): C_T ~ N(0, 1),
     then S DDIM steps on candidates selected once. `state` 'zero' or 'noise'
     replaces F_f's C_t input by zeros or fresh noise at every step (the
-    ablation that blinds the diffusion state). Calls on_step(s, out)."""
+    ablation that blinds the diffusion state); `geometry` is one of
+    FINE_GEOMETRIES. Calls on_step(s, out)."""
     if state not in FINE_STATES:
         raise ValueError(f'unknown fine state {state!r}')
+    if geometry not in FINE_GEOMETRIES:
+        raise ValueError(f'unknown fine geometry {geometry!r}')
+    R_start, t_start = R, t
     abar = schedule['alpha_bar']
     steps = ddim.sampling_timesteps(len(abar), S)
     idx = fine_candidates(batch, level, K, R, t)
@@ -101,12 +111,13 @@ def fine_stage(net, batch, level, K, R, t, schedule, E, logit_scale, S, eta=0.0,
         abar_t = float(abar[t_step])
         abar_prev = float(abar[steps[s + 1]]) if s + 1 < len(steps) else 1.0
         x_t = ddim.ddim_step(x_t, out['c0'].detach(), abar_t, abar_prev, eta)
-        R, t = out['R'].detach(), out['t'].detach()
-    return R, t
+        R_out, t_out = out['R'].detach(), out['t'].detach()
+        R, t = (R_out, t_out) if geometry == 'rebuilt' else (R_start, t_start)
+    return R_out, t_out
 
 
 def fine_diffusion_step(net, batch, level, K, R, t, schedule, E, logit_scale, generator, gt_mode='nearest',
-                        own_state=0.0):
+                        own_state=0.0, geometry='rebuilt'):
     """One training step of the denoiser (eq. 20): candidates fixed by the
     start transform (R, t), t ~ U{1..T} per pair, the forward process
     C_t = sqrt(ᾱ_t) C_gt + sqrt(1 - ᾱ_t) ε on C_gt mapped to [-1, 1], and F_f
@@ -116,7 +127,8 @@ def fine_diffusion_step(net, batch, level, K, R, t, schedule, E, logit_scale, ge
     sampler would hand it (docs/training.md, exposure bias): a first step
     without gradient at a later time t' ~ U{t+1..T} from the forward process
     gives Ĉ_0' and a new transform; C_t is the DDIM update (Algorithm 1, lines 9-10) of that
-    state to t, and F_f runs at t with the new transform, as in Algorithm 1."""
+    state to t, and F_f runs at t with the new transform, as in Algorithm 1
+    (with `geometry` 'fixed', at the start transform again)."""
     abar = schedule['alpha_bar']
     T = len(abar)
     idx = fine_candidates(batch, level, K, R, t)
@@ -136,8 +148,9 @@ def fine_diffusion_step(net, batch, level, K, R, t, schedule, E, logit_scale, ge
         x_own = ddim.ddim_step(x_prev, first['c0'], a_prev, a)  # deterministic (eta = 0)
         m = own.view(B, 1, 1)
         c_t = torch.where(m, x_own, c_t)
-        R = torch.where(m, first['R'], R)
-        t = torch.where(own.view(B, 1), first['t'], t)
+        if geometry == 'rebuilt':
+            R = torch.where(m, first['R'], R)
+            t = torch.where(own.view(B, 1), first['t'], t)
     out = fine_step(net, batch, level, idx, R, t, c_t, t_steps.tolist(), E, logit_scale)
     out.update({'idx': idx, 'c_gt': c_gt, 'x_t': c_t})
     return out

@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Data of training/analysis/fine_state_probe.py (docs/ablations.md, session 20):
+# reproduce.sh's training seeds 3101-3110 (40 frames each, every sensor),
+# each dumped twice with the shipped backbone (two augmentation draws), and
+# its validation seeds 4101-4102. Usage: fine_state_probe_data.sh WORK
+# (the eadreg CLI and simulator built in build/lead).
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+w="$(realpath -m "$1")"
+cd "$root"
+sim=build/lead/tools/sim/eadreg-sim
+cli=build/lead/tools/cli/eadreg
+i=0
+for spec in "3101 suburban hdl64e" "3102 urban hdl64e" "3103 rural hdl64e" "3104 suburban vlp32c" "3105 rural vlp16" \
+  "3106 parking os1_128" "3107 urban vlp16" "3108 suburban os1_128" "3109 parking hdl64e" "3110 urban vlp32c"; do
+  set -- $spec
+  "$sim" --seed $1 --style $2 --sensor $3 --frames 40 --out "$w/sim_train" --sequence $(printf %02d $i) --quiet
+  i=$((i + 1))
+done
+"$sim" --seed 4101 --style suburban --sensor hdl64e --frames 40 --out "$w/sim_val" --sequence 00 --quiet
+"$sim" --seed 4102 --style urban --sensor os1_128 --frames 40 --out "$w/sim_val" --sequence 01 --quiet
+learned=(--levels 1024,512,1024 --weights models/eadreg.eadw --no-ground-mask)
+for s in 00 01 02 03 04 05 06 07 08 09; do
+  "$cli" dump --kitti "$w/sim_train" --seq $s --out "$w/train" --name sim$s "${learned[@]}" --augment-yaw 15 --augment-tilt 1
+  "$cli" dump --kitti "$w/sim_train" --seq $s --out "$w/train_b" --name sim${s}b --seed 2 "${learned[@]}" --augment-yaw 15 --augment-tilt 1
+done
+for s in 00 01; do "$cli" dump --kitti "$w/sim_val" --seq $s --out "$w/val" --name val$s "${learned[@]}"; done
