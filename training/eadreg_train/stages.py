@@ -97,6 +97,7 @@ def fine_stage(net, batch, level, K, R, t, schedule, E, logit_scale, S, eta=0.0,
     if geometry not in FINE_GEOMETRIES:
         raise ValueError(f'unknown fine geometry {geometry!r}')
     R_start, t_start = R, t
+    R_out, t_out = R, t
     abar = schedule['alpha_bar']
     steps = ddim.sampling_timesteps(len(abar), S)
     idx = fine_candidates(batch, level, K, R, t)
