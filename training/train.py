@@ -124,7 +124,8 @@ def run_batch(nets, batch, cfg, schedule, generator, train):
     if not train:
         for level in levels[1:]:
             R, t = fine_stage(fine_net, batch, level, cfg['K_fine'], R, t, schedule, cfg['time_dim'], cfg['logit_scale'],
-                              cfg['steps'], generator=generator, geometry=cfg.get('fine_geometry', 'rebuilt'))
+                              cfg['steps'], generator=generator, state=cfg.get('fine_state', 'real'),
+                              geometry=cfg.get('fine_geometry', 'rebuilt'))
         return loss, (c['R'].detach(), c['t'].detach()), (R, t)
     # Diffusion training (eq. 20): each pair's fine stage starts from its
     # coarse answer or, with probability `teacher`, from a perturbed truth.
@@ -143,7 +144,9 @@ def run_batch(nets, batch, cfg, schedule, generator, train):
     return loss, (c['R'].detach(), c['t'].detach()), (R, t)
 
 
-def evaluate(nets, loader, cfg, schedule):
+def validation_errors(nets, loader, cfg, schedule):
+    """Per validation pair (coarse RRE, coarse RTE, fine RRE, fine RTE), the
+    fine stage shown cfg's 'fine_state' (default: the real C_t)."""
     for n in nets:
         n.eval()
     rows = []
@@ -157,12 +160,48 @@ def evaluate(nets, loader, cfg, schedule):
                              float(rre_deg(Rf[i], R_gt[i])), float(rte_m(tf[i], t_gt[i]))))
     for n in nets:
         n.train()
+    return rows
+
+
+def evaluate(nets, loader, cfg, schedule):
+    rows = validation_errors(nets, loader, cfg, schedule)
     ok_c = [r for r in rows if r[0] < 5 and r[1] < 2]
     ok_f = [r for r in rows if r[2] < 5 and r[3] < 2]
     mean = lambda xs: sum(xs) / len(xs) if xs else float('nan')  # noqa: E731
     return {'pairs': len(rows), 'coarse_recall': len(ok_c) / max(len(rows), 1),
             'fine_recall': len(ok_f) / max(len(rows), 1),
             'fine_rte_m': mean([r[3] for r in ok_f]), 'fine_rre_deg': mean([r[2] for r in ok_f])}
+
+
+def fit(nets, train_set, cfg, schedule, epochs, batch_size, lr, lr_step, seed, augment_yaw, val_loader=None, t0=None):
+    """Adam on F_c and F_f together, the rate halved every `lr_step` epochs,
+    gradient norm clipped at 10; one json row per epoch on stderr (with the
+    validation figures when `val_loader` is given). Returns the rows."""
+    t0 = time.time() if t0 is None else t0
+    params = [p for n in nets for p in n.parameters()]
+    opt = torch.optim.Adam(params, lr=lr)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=lr_step, gamma=0.5)
+    g = torch.Generator().manual_seed(seed)
+    loader = torch.utils.data.DataLoader(train_set, batch_size=batch_size, shuffle=True, generator=g, drop_last=True)
+    curves = []
+    for epoch in range(epochs):
+        total, count = 0.0, 0
+        for batch in loader:
+            batch = augment(batch, g, cfg['levels'], augment_yaw)
+            loss, _, _ = run_batch(nets, batch, cfg, schedule, g, train=True)
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(params, 10.0)
+            opt.step()
+            total += float(loss)
+            count += 1
+        sched.step()
+        row = {'epoch': epoch + 1, 'loss': total / max(count, 1), 'seconds': time.time() - t0}
+        if val_loader:
+            row.update(evaluate(nets, val_loader, cfg, schedule))
+        curves.append(row)
+        print(json.dumps(row), file=sys.stderr, flush=True)
+    return curves
 
 
 def main():
@@ -184,30 +223,9 @@ def main():
     schedule = {'alpha_bar': ddim.alpha_bar(args.T, args.schedule)}
     coarse_net = CorrespondenceNet(features.coarse_channels(D))
     fine_net = CorrespondenceNet(1 + args.time_dim + features.fine_channels(D))
-    params = list(coarse_net.parameters()) + list(fine_net.parameters())
-    opt = torch.optim.Adam(params, lr=args.lr)
-    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=args.lr_step or max(1, args.epochs // 4), gamma=0.5)
-    g = torch.Generator().manual_seed(args.seed)
-    loader = torch.utils.data.DataLoader(train_set, batch_size=args.batch, shuffle=True, generator=g, drop_last=True)
     val_loader = torch.utils.data.DataLoader(val_set, batch_size=args.batch) if val_set else None
-    curves = []
-    for epoch in range(args.epochs):
-        total, count = 0.0, 0
-        for batch in loader:
-            batch = augment(batch, g, levels, args.augment_yaw)
-            loss, _, _ = run_batch((coarse_net, fine_net), batch, cfg, schedule, g, train=True)
-            opt.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(params, 10.0)
-            opt.step()
-            total += float(loss)
-            count += 1
-        sched.step()
-        row = {'epoch': epoch + 1, 'loss': total / max(count, 1), 'seconds': time.time() - t0}
-        if val_loader:
-            row.update(evaluate((coarse_net, fine_net), val_loader, cfg, schedule))
-        curves.append(row)
-        print(json.dumps(row), file=sys.stderr, flush=True)
+    curves = fit((coarse_net, fine_net), train_set, cfg, schedule, args.epochs, args.batch, args.lr,
+                 args.lr_step or max(1, args.epochs // 4), args.seed, args.augment_yaw, val_loader, t0)
     coarse_net.eval()
     fine_net.eval()
     from eadreg_train.export import export_model

@@ -1,10 +1,10 @@
 #!/usr/bin/env python3
 """Does the fine stage's diffusion state matter when only the state carries a
-level's progress? Trains F_c and F_f as train.py does (eq. 16-20, own-state
-training) with F_G^t either re-built at every step (Algorithm 1 as shipped)
-or fixed at the level's start, then runs the fine stage on validation dumps
-with C_t real, zeroed and fresh noise at every step (docs/ablations.md,
-session 20). Run with Debian's /usr/bin/python3."""
+level's progress? Trains F_c and F_f with train.py's fit (eq. 16-20,
+own-state training) with F_G^t either re-built at every step (Algorithm 1 as
+shipped) or fixed at the level's start, then runs the fine stage on
+validation dumps with C_t real, zeroed and fresh noise at every step
+(docs/ablations.md, session 20). Run with Debian's /usr/bin/python3."""
 import argparse
 import json
 import os
@@ -16,36 +16,20 @@ import torch
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 from eadreg_train import ddim, features  # noqa: E402
 from eadreg_train.data import PairSet  # noqa: E402
-from eadreg_train.geometry import rre_deg, rte_m  # noqa: E402
 from eadreg_train.model import CorrespondenceNet  # noqa: E402
-from eadreg_train.stages import FINE_GEOMETRIES, FINE_STATES, coarse_stage, fine_stage  # noqa: E402
-from train import run_batch  # noqa: E402
+from eadreg_train.stages import FINE_GEOMETRIES, FINE_STATES  # noqa: E402
+from train import fit, validation_errors  # noqa: E402
 
 
-def evaluate(nets, pairs, cfg, schedule, state):
-    """Per pair (coarse RTE, RRE, fine RTE, RRE) with F_f shown `state`."""
-    coarse_net, fine_net = nets
-    levels = cfg['levels']
-    rows = []
-    g = torch.Generator().manual_seed(0)
-    with torch.no_grad():
-        for batch in torch.utils.data.DataLoader(pairs, batch_size=8):
-            R_gt, t_gt = batch['T'][:, :3, :3], batch['T'][:, :3, 3]
-            c = coarse_stage(coarse_net, batch, levels[0], cfg['K_coarse'])
-            R, t = c['R'], c['t']
-            for level in levels[1:]:
-                R, t = fine_stage(fine_net, batch, level, cfg['K_fine'], R, t, schedule, cfg['time_dim'],
-                                  cfg['logit_scale'], cfg['steps'], generator=g, state=state,
-                                  geometry=cfg['fine_geometry'])
-            for i in range(R_gt.shape[0]):
-                rows.append((float(rte_m(c['t'][i], t_gt[i])), float(rre_deg(c['R'][i], R_gt[i])),
-                             float(rte_m(t[i], t_gt[i])), float(rre_deg(R[i], R_gt[i]))))
-    ok = [r for r in rows if r[2] < 2 and r[3] < 5]
+def summary(nets, loader, cfg, schedule, state):
+    """Recall (< 2 m, < 5°) and mean errors, over all pairs and over the registered ones."""
+    rows = validation_errors(nets, loader, dict(cfg, fine_state=state), schedule)  # (c RRE, c RTE, f RRE, f RTE)
+    ok = [r for r in rows if r[3] < 2 and r[2] < 5]
     mean = lambda xs: sum(xs) / len(xs) if xs else float('nan')  # noqa: E731
     return {'pairs': len(rows), 'recall': len(ok) / max(len(rows), 1),
-            'coarse_rte_m': mean([r[0] for r in rows]), 'fine_rte_m': mean([r[2] for r in rows]),
-            'fine_rre_deg': mean([r[3] for r in rows]), 'fine_rte_ok_m': mean([r[2] for r in ok]),
-            'fine_rre_ok_deg': mean([r[3] for r in ok])}
+            'coarse_rte_m': mean([r[1] for r in rows]), 'fine_rte_m': mean([r[3] for r in rows]),
+            'fine_rre_deg': mean([r[2] for r in rows]), 'fine_rte_ok_m': mean([r[3] for r in ok]),
+            'fine_rre_ok_deg': mean([r[2] for r in ok])}
 
 
 def main():
@@ -71,27 +55,12 @@ def main():
            'fine_geometry': args.geometry}
     schedule = {'alpha_bar': ddim.alpha_bar(1000, 'cosine')}
     nets = (CorrespondenceNet(features.coarse_channels(D)), CorrespondenceNet(1 + 16 + features.fine_channels(D)))
-    params = [p for n in nets for p in n.parameters()]
-    opt = torch.optim.Adam(params, lr=1e-3)
-    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(1, args.epochs // 4), gamma=0.5)
-    g = torch.Generator().manual_seed(args.seed)
-    loader = torch.utils.data.DataLoader(train_set, batch_size=8, shuffle=True, generator=g, drop_last=True)
-    for epoch in range(args.epochs):
-        total, count = 0.0, 0
-        for batch in loader:
-            loss, _, _ = run_batch(nets, batch, cfg, schedule, g, train=True)
-            opt.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(params, 10.0)
-            opt.step()
-            total, count = total + float(loss), count + 1
-        sched.step()
-        print(json.dumps({'epoch': epoch + 1, 'loss': total / max(count, 1), 'seconds': round(time.time() - t0)}),
-              file=sys.stderr, flush=True)
+    fit(nets, train_set, cfg, schedule, args.epochs, 8, 1e-3, max(1, args.epochs // 4), args.seed, 0.0, t0=t0)
     for n in nets:
         n.eval()
+    val_loader = torch.utils.data.DataLoader(val_set, batch_size=8)
     results = {'geometry': args.geometry, 'train_pairs': len(train_set), 'epochs': args.epochs, 'steps': args.steps,
-               'states': {state: evaluate(nets, val_set, cfg, schedule, state) for state in FINE_STATES}}
+               'states': {state: summary(nets, val_loader, cfg, schedule, state) for state in FINE_STATES}}
     with open(args.out, 'w') as f:
         json.dump(results, f, indent=1)
     print(json.dumps(results), flush=True)

@@ -96,7 +96,6 @@ def fine_stage(net, batch, level, K, R, t, schedule, E, logit_scale, S, eta=0.0,
         raise ValueError(f'unknown fine state {state!r}')
     if geometry not in FINE_GEOMETRIES:
         raise ValueError(f'unknown fine geometry {geometry!r}')
-    R_start, t_start = R, t
     R_out, t_out = R, t
     abar = schedule['alpha_bar']
     steps = ddim.sampling_timesteps(len(abar), S)
@@ -113,7 +112,8 @@ def fine_stage(net, batch, level, K, R, t, schedule, E, logit_scale, S, eta=0.0,
         abar_prev = float(abar[steps[s + 1]]) if s + 1 < len(steps) else 1.0
         x_t = ddim.ddim_step(x_t, out['c0'].detach(), abar_t, abar_prev, eta)
         R_out, t_out = out['R'].detach(), out['t'].detach()
-        R, t = (R_out, t_out) if geometry == 'rebuilt' else (R_start, t_start)
+        if geometry == 'rebuilt':  # else every step warps by the level's start transform
+            R, t = R_out, t_out
     return R_out, t_out
 
 

@@ -18,12 +18,12 @@
 #include <cstdint>
 #include <limits>
 #include <string>
-#include <utility>
 #include <vector>
 
 #include "eadreg/core/error.hpp"
 #include "eadreg/core/point_traits.hpp"
 #include "eadreg/core/types.hpp"
+#include "eadreg/core/validate.hpp"
 
 namespace eadreg {
 
@@ -85,25 +85,6 @@ class VoxelKeyTable {
   int shift_ = 60;
 };
 
-/// The smallest and largest coordinate per axis of a cloud of at least one
-/// point, each point checked finite in the same pass (as require_finite_cloud
-/// would): one walk over the 3 x N matrix instead of three, two of them with a
-/// stride (bench/README.md, speed round 13).
-inline std::pair<Eigen::Array3f, Eigen::Array3f> finite_extent(const Points3f& points, const std::string& what) {
-  if (points.cols() < 1) throw invalid_argument(what + ": expected at least 1 points, found 0");
-  Eigen::Array3f lo = Eigen::Array3f::Constant(std::numeric_limits<float>::infinity());
-  Eigen::Array3f hi = -lo;
-  for (Eigen::Index i = 0; i < points.cols(); ++i) {
-    const Eigen::Array3f p = points.col(i).array();
-    if (!p.isFinite().all()) {
-      throw invalid_argument(what + ": point " + std::to_string(i) + " has a NaN or infinite coordinate");
-    }
-    lo = lo.min(p);
-    hi = hi.max(p);
-  }
-  return {lo, hi};
-}
-
 }  // namespace detail
 
 /// Downsamples a 3xN cloud on a voxel grid. Throws invalid_argument on an
@@ -120,7 +101,7 @@ inline VoxelGridResult voxel_grid(const Points3f& points, const VoxelGridParams&
   if (points.cols() > static_cast<Eigen::Index>(std::numeric_limits<std::uint32_t>::max())) {
     throw invalid_argument("voxel_grid: at most 2^32-1 points are supported, found " + std::to_string(points.cols()));
   }
-  const auto [lo, hi] = detail::finite_extent(points, "voxel_grid");
+  const auto [lo, hi] = require_finite_extent(points, "voxel_grid");
 
   // Lowest voxel index per axis and the span in voxels; floor is monotonic,
   // so the extreme voxels are those of the extreme coordinates.

@@ -182,10 +182,9 @@ class PointToPlaneIcp {
       step.topRightCorner<3, 1>() = delta.tail<3>();
       T = step * T;
       gate = std::max(options.final_correspondence_distance, gate * shrink);
-      const double moved = delta.tail<3>().norm();
-      const bool converged = subset_converged ? angle < options.whole_cloud_convergence_rotation &&
-                                                    moved < options.whole_cloud_convergence_translation
-                                              : angle < options.convergence_rotation && moved < options.convergence_translation;
+      const double max_angle = subset_converged ? options.whole_cloud_convergence_rotation : options.convergence_rotation;
+      const double max_moved = subset_converged ? options.whole_cloud_convergence_translation : options.convergence_translation;
+      const bool converged = angle < max_angle && delta.tail<3>().norm() < max_moved;
       if (converged && last) {
         result.converged = true;
         break;
