@@ -3,8 +3,8 @@
 level's progress? Trains F_c and F_f with train.py's fit (eq. 16-20,
 own-state training) with F_G^t either re-built at every step (Algorithm 1 as
 shipped) or fixed at the level's start, then runs the fine stage on
-validation dumps with C_t real, zeroed and fresh noise at every step
-(docs/ablations.md, session 20). Run with Debian's /usr/bin/python3."""
+validation dumps (and the KITTI evaluation pairs, with --kitti) with C_t
+real, zeroed and fresh noise at every step (docs/ablations.md, session 20). Run with Debian's /usr/bin/python3."""
 import argparse
 import json
 import os
@@ -36,6 +36,7 @@ def main():
     a = argparse.ArgumentParser(description=__doc__)
     a.add_argument('--train', nargs='+', required=True)
     a.add_argument('--val', nargs='+', required=True)
+    a.add_argument('--kitti', default='', help='dumped KITTI pairs (00_eval), evaluated on their own; never trained on')
     a.add_argument('--geometry', choices=FINE_GEOMETRIES, required=True)
     a.add_argument('--epochs', type=int, default=12)
     a.add_argument('--steps', type=int, default=6)
@@ -61,6 +62,9 @@ def main():
     val_loader = torch.utils.data.DataLoader(val_set, batch_size=8)
     results = {'geometry': args.geometry, 'train_pairs': len(train_set), 'epochs': args.epochs, 'steps': args.steps,
                'states': {state: summary(nets, val_loader, cfg, schedule, state) for state in FINE_STATES}}
+    if args.kitti:
+        kitti_loader = torch.utils.data.DataLoader(PairSet([args.kitti], sinkhorn=False), batch_size=8)
+        results['kitti'] = {state: summary(nets, kitti_loader, cfg, schedule, state) for state in FINE_STATES}
     with open(args.out, 'w') as f:
         json.dump(results, f, indent=1)
     print(json.dumps(results), flush=True)
