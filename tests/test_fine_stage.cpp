@@ -104,3 +104,28 @@ TEST_CASE("fine stage: refine_level_from rejects a C_T of the wrong shape", "[fi
                                                                           s.T_truth, wrong, s.model->fine(), scheduler, settings, rng),
                   eadreg::invalid_argument);
 }
+
+TEST_CASE("fine stage: the re-weighted solve acts on a level's last step only", "[fine]") {
+  const FineScene& s = fine_scene();
+  const auto& h = s.model->hyper();
+  const eadreg::DdimScheduler scheduler(h.training_steps, eadreg::noise_schedule_from_string(h.noise_schedule));
+  eadreg::FineStepSettings settings;
+  settings.K = h.fine_k;
+  settings.sampling_steps = h.sampling_steps;
+  settings.time_embedding_dim = h.time_embedding_dim;
+  settings.logit_scale = static_cast<float>(h.fine_logit_scale);
+  const eadreg::KdTree3f tree(s.target.levels[1].points);
+  const auto run = [&](const eadreg::RobustKabschOptions& last) {
+    settings.last_step_solve = last;
+    std::mt19937_64 rng(5);
+    return eadreg::AutoregressiveDdimRefiner{}.refine_level(s.source.levels[1].ref(), s.target.levels[1].ref(), tree,
+                                                            perturbed(s.T_truth), s.model->fine(), scheduler, settings, rng);
+  };
+  const eadreg::FineLevelResult plain = run({0, 0.3});
+  const eadreg::FineLevelResult reweighted = run({3, 0.3});
+  REQUIRE(plain.step_transforms.size() == reweighted.step_transforms.size());
+  REQUIRE(plain.step_transforms.size() >= 2);
+  for (std::size_t i = 0; i + 1 < plain.step_transforms.size(); ++i) CHECK(plain.step_transforms[i] == reweighted.step_transforms[i]);
+  CHECK((plain.T_target_source - reweighted.T_target_source).cwiseAbs().maxCoeff() > 1e-6);
+  CHECK(reweighted.T_target_source == reweighted.step_transforms.back());
+}

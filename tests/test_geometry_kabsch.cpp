@@ -4,7 +4,9 @@
 #include <limits>
 #include <random>
 
+#include <eadreg/core/metrics.hpp>
 #include <eadreg/core/transform.hpp>
+#include <eadreg/solver/robust_kabsch.hpp>
 #include <eadreg/solver/weighted_kabsch.hpp>
 
 namespace {
@@ -240,4 +242,65 @@ TEST_CASE("weighted_kabsch rejects bad input", "[geometry][solver][errors]") {
   eadreg::WeightedKabschOptions bad_options;
   bad_options.min_singular_ratio = -1.0;
   CHECK_THROWS_AS(eadreg::weighted_kabsch(source, target, w, bad_options), invalid_argument);
+}
+
+TEST_CASE("robust_weighted_kabsch: no re-weighting is eq. 9 itself", "[geometry][solver]") {
+  std::mt19937_64 rng(31);
+  const eadreg::Transform T_gt = eadreg::random_rigid_transform(rng, 30.0, 5.0);
+  const eadreg::Points3d source = random_points(100, 20.0, rng);
+  eadreg::Points3d target = eadreg::transform_points(T_gt, source);
+  target += 0.05 * random_points(100, 1.0, rng);
+  const Eigen::VectorXd w = Eigen::VectorXd::Ones(100);
+  const auto plain = eadreg::weighted_kabsch(source, target, w);
+  const auto robust = eadreg::robust_weighted_kabsch(source, target, w, eadreg::RobustKabschOptions{0, 0.3});
+  REQUIRE(robust.ok());
+  CHECK(robust.T_target_source == plain.T_target_source);
+}
+
+TEST_CASE("robust_weighted_kabsch discounts gross outliers that a plain solve follows", "[geometry][solver]") {
+  std::mt19937_64 rng(32);
+  std::normal_distribution<double> noise(0.0, 0.02);
+  for (int trial = 0; trial < 10; ++trial) {
+    const eadreg::Transform T_gt = eadreg::random_rigid_transform(rng, 30.0, 5.0);
+    const eadreg::Points3d source = random_points(400, 30.0, rng);
+    eadreg::Points3d target = eadreg::transform_points(T_gt, source);
+    for (Eigen::Index i = 0; i < target.cols(); ++i) target.col(i) += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+    // A fifth of the correspondences 2 m off, all the same way: a bias, not noise.
+    for (Eigen::Index i = 0; i < target.cols(); i += 5) target.col(i) += Eigen::Vector3d(0.0, 0.0, 2.0) * (source(0, i) > 0 ? 1 : -1);
+    const Eigen::VectorXd w = Eigen::VectorXd::Ones(400);
+    const auto plain = eadreg::weighted_kabsch(source, target, w);
+    const auto robust = eadreg::robust_weighted_kabsch(source, target, w, eadreg::RobustKabschOptions{5, 0.3});
+    REQUIRE(plain.ok());
+    REQUIRE(robust.ok());
+    CHECK(eadreg::relative_rotation_error_deg(plain.T_target_source, T_gt) > 0.5);
+    CHECK(eadreg::relative_rotation_error_deg(robust.T_target_source, T_gt) < 0.05);
+    CHECK(eadreg::relative_translation_error_m(robust.T_target_source, T_gt) < 0.02);
+    CHECK(eadreg::is_rigid(robust.T_target_source, 1e-12));
+  }
+}
+
+TEST_CASE("robust_weighted_kabsch keeps the last unique solve when re-weighting leaves none", "[geometry][solver]") {
+  std::mt19937_64 rng(33);
+  const eadreg::Points3d source = random_points(50, 10.0, rng);
+  const eadreg::Points3d target = random_points(50, 10.0, rng);  // no transform fits: every residual is metres
+  const Eigen::VectorXd w = Eigen::VectorXd::Ones(50);
+  const auto plain = eadreg::weighted_kabsch(source, target, w);
+  // A scale of 1 mm takes every weight below min_total_weight.
+  const auto robust = eadreg::robust_weighted_kabsch(source, target, w, eadreg::RobustKabschOptions{3, 1e-3});
+  REQUIRE(plain.ok());
+  REQUIRE(robust.ok());
+  CHECK(robust.T_target_source == plain.T_target_source);
+}
+
+TEST_CASE("robust_weighted_kabsch rejects bad options", "[geometry][solver][errors]") {
+  const eadreg::Points3d p = eadreg::Points3d::Random(3, 10);
+  const Eigen::VectorXd w = Eigen::VectorXd::Ones(10);
+  const double inf = std::numeric_limits<double>::infinity();
+  for (const eadreg::RobustKabschOptions& bad : {eadreg::RobustKabschOptions{-1, 0.3}, eadreg::RobustKabschOptions{3, 0.0},
+                                                 eadreg::RobustKabschOptions{3, -1.0}, eadreg::RobustKabschOptions{3, inf},
+                                                 eadreg::RobustKabschOptions{3, std::nan("")}}) {
+    CHECK_THROWS_AS(eadreg::robust_weighted_kabsch(p, p, w, bad), eadreg::invalid_argument);
+  }
+  CHECK_THROWS_AS(eadreg::robust_weighted_kabsch(p, p, Eigen::VectorXd::Ones(9), eadreg::RobustKabschOptions{3, 0.3}),
+                  eadreg::invalid_argument);
 }

@@ -127,6 +127,9 @@ TEST_CASE("pipeline input checks", "[pipeline]") {
   rejected([](eadreg::PipelineOptions& o) { o.coarse.upright.max_tilt_deg = 181.0; }, "coarse.upright.max_tilt_deg");
   rejected([](eadreg::PipelineOptions& o) { o.dense.check.support_gate_m = 0.0; }, "support_gate_m");
   rejected([](eadreg::PipelineOptions& o) { o.dense.local_minimum_restarts = -1; }, "dense.local_minimum_restarts");
+  rejected([](eadreg::PipelineOptions& o) { o.fine.final_solve.iterations = -1; }, "fine.final_solve");
+  rejected([](eadreg::PipelineOptions& o) { o.fine.final_solve.scale = 0.0; }, "fine.final_solve");
+  rejected([](eadreg::PipelineOptions& o) { o.fine.final_solve.scale = std::numeric_limits<double>::infinity(); }, "fine.final_solve");
   // A model trained on other descriptors cannot drive this pipeline.
   CHECK_THROWS_WITH(eadreg::Pipeline<>(eadreg::Model::from_weights(eadreg_test::fixture_weights(16))),
                     Catch::Contains("16-d"));

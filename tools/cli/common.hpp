@@ -27,7 +27,7 @@ constexpr io::NonFinite kScanPolicy = io::NonFinite::drop_where_allowed;
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "icp-normals", "icp-normal-voxel", "icp-normal-voxels", "icp-normal-min-spread", "icp-target-points", "min-consistent", "retry-K", "fine-state", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction", "min-scene-std", "scale", "max-tilt"};
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "icp-normals", "icp-normal-voxel", "icp-normal-voxels", "icp-normal-min-spread", "icp-target-points", "min-consistent", "retry-K", "fine-state", "final-reweightings", "final-reweight-scale", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction", "min-scene-std", "scale", "max-tilt"};
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
@@ -162,6 +162,8 @@ inline PipelineOptions pipeline_options(const Args& args, const std::string& def
     }
     o.fine.state = fine_state_from_string(state);
   }
+  if (args.has("final-reweightings")) o.fine.final_solve.iterations = static_cast<int>(args.integer("final-reweightings", 3, 0, 100));
+  if (args.has("final-reweight-scale")) o.fine.final_solve.scale = args.real("final-reweight-scale", 0.3, 1e-3, 100.0);
   // Thresholds of the superpoint verifier (the final check without the dense refinement).
   SuperpointVerifierOptions& v = o.superpoint_check;
   if (args.has("verify-confidence")) v.min_fine_confidence = args.real("verify-confidence", v.min_fine_confidence, 0.0, 1.0);

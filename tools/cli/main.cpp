@@ -63,6 +63,8 @@ const char* kPipelineUsage =
     "                  --min-scene-std M (refuse scenes narrower than M times the scale; 0: never)\n"
     "                  --max-tilt DEG (drop coarse answers tilting the vertical by more; 180: keep all)\n"
     "                  --fine-state real|zero|noise (what F_f sees as C_t; zero/noise are ablations)\n"
+    "                  --final-reweightings N (3; 0: the fine stage's last solve unweighted, eq. 14)\n"
+    "                  --final-reweight-scale C (0.3: its Geman-McClure scale, in the clouds' units)\n"
     "                  --verify-confidence C --verify-inliers R --verify-structure R --verify-weak R\n"
     "                  (the final check without dense refinement, paper preset: docs/result.md)\n"
     "scans: KITTI .bin, .ply or .pcd (NaN points of a PCD are dropped and counted);\n"

@@ -7,7 +7,9 @@
 // with the accumulated transform (eq. 13, 15), rebuilds F_G^t on those
 // candidates, lets F_f denoise C_t into C^_0 (eq. 10), turns softmax(C^_0)
 // into fused points and confidences (eq. 14), solves a weighted SVD for the
-// step's transform, and moves C_t to the next timestep (lines 9-10).
+// step's transform, and moves C_t to the next timestep (lines 9-10). The
+// level's last solve may be re-weighted against outliers
+// (solver/robust_kabsch.hpp).
 #include <random>
 #include <string>
 #include <vector>
@@ -19,7 +21,7 @@
 #include "eadreg/nn/correspondence_net.hpp"
 #include "eadreg/nn/layers.hpp"
 #include "eadreg/search/kdtree.hpp"
-#include "eadreg/solver/weighted_kabsch.hpp"
+#include "eadreg/solver/robust_kabsch.hpp"
 
 namespace eadreg {
 
@@ -51,6 +53,7 @@ struct FineStepSettings {
   int time_embedding_dim = 16;
   float logit_scale = 1.0f;
   FineState state = FineState::denoised;
+  RobustKabschOptions last_step_solve{};  ///< the solve of the level's last step; iterations 0: eq. 14 alone
   int threads = 1;  ///< OpenMP threads for F_f; any count gives the same answer
 };
 
@@ -108,7 +111,9 @@ class AutoregressiveDdimRefiner {
       Points3f fused = Points3f::Zero(3, N);
       for (Eigen::Index i = 0; i < N; ++i)
         for (Eigen::Index k = 0; k < K; ++k) fused.col(i) += out.weights(k, i) * target.points.col(candidates.target_indices(k, i));
-      const WeightedKabschResult step = weighted_kabsch(warped, fused, out.confidence.cast<double>());
+      const bool last_step = s + 1 == timesteps.size();
+      const WeightedKabschResult step = robust_weighted_kabsch(warped, fused, out.confidence.cast<double>(),
+                                                               last_step ? settings.last_step_solve : RobustKabschOptions{});
       if (!step.ok()) {
         result.degenerate = true;
         result.message = std::string("fine step solver: ") + to_string(step.status);

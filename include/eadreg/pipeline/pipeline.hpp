@@ -122,6 +122,10 @@ struct FineStageOptions {
   int k = 0;               ///< K of the fine candidates (eq. 11)
   int sampling_steps = 0;  ///< S, DDIM steps per fine level
   FineState state = FineState::denoised;  ///< zero / fresh_noise: ablations that blind F_f to C_t
+  /// The last solve of the last fine level, re-weighted against the fused
+  /// points of superpoints without a partner (docs/pipeline.md); in the
+  /// clouds' units. iterations = 0: eq. 14's weighted SVD alone.
+  RobustKabschOptions final_solve{3, 0.3};
 };
 
 /// How the refinement's target normals are estimated.
@@ -900,6 +904,7 @@ class Pipeline {
       settings.threads = options.threads;
       std::mt19937_64 rng(options.seed);
       for (std::size_t l = 1; l < src.levels.size(); ++l) {
+        settings.last_step_solve = l + 1 == src.levels.size() ? options.fine.final_solve : RobustKabschOptions{};
         const KdTree3f target_tree(tgt.levels[l].points);
         const FineLevelResult level = refiner.refine_level(src.levels[l].ref(), tgt.levels[l].ref(), target_tree,
                                                            r.T_target_source, model_->fine(), scheduler, settings, rng);
@@ -1088,6 +1093,10 @@ class Pipeline {
     }
     if (options.coarse.k < 0 || options.fine.k < 0 || options.fine.sampling_steps < 0) {
       throw invalid_argument("Pipeline: K and S must be >= 0 (0 = the model's)");
+    }
+    if (options.fine.final_solve.iterations < 0 || !(options.fine.final_solve.scale > 0.0) ||
+        !std::isfinite(options.fine.final_solve.scale)) {
+      throw invalid_argument("Pipeline: fine.final_solve needs iterations >= 0 and a finite scale > 0");
     }
     if (options.gmm.components < 1) throw invalid_argument("Pipeline: J must be >= 1");
     if (options.coarse.cliques < 1) throw invalid_argument("Pipeline: coarse.cliques must be >= 1");
