@@ -24,6 +24,7 @@
 #include <eadreg/sampling/voxel_grid.hpp>
 #include <eadreg/search/feature_knn.hpp>
 #include <eadreg/search/kdtree.hpp>
+#include <eadreg/solver/robust_kabsch.hpp>
 #include <eadreg/solver/weighted_kabsch.hpp>
 
 namespace {
@@ -235,8 +236,11 @@ void BM_KdTreeKnn16(benchmark::State& state) {
 BENCHMARK(BM_KdTreeKnn16)->Unit(benchmark::kMillisecond);
 
 // -------------------------------------------------------- weighted SVD ----
+// Arguments: correspondences, Geman-McClure re-weightings (0: eq. 9 alone;
+// 3: the fine stage's last solve, fine.final_solve).
 void BM_WeightedKabsch(benchmark::State& state) {
   const Eigen::Index n = state.range(0);
+  const eadreg::RobustKabschOptions reweighting{static_cast<int>(state.range(1)), 0.3};
   std::mt19937_64 rng(3);
   const eadreg::Transform T = eadreg::random_rigid_transform(rng, 10.0, 5.0);
   const eadreg::Points3f source = dense_16384(1).leftCols(n);
@@ -249,11 +253,11 @@ void BM_WeightedKabsch(benchmark::State& state) {
     w(i) = weight(rng);
   }
   for (auto _ : state) {
-    auto result = eadreg::weighted_kabsch(source, target, w);
+    auto result = eadreg::robust_weighted_kabsch(source, target, w, reweighting);
     benchmark::DoNotOptimize(result.T_target_source.data());
   }
 }
-BENCHMARK(BM_WeightedKabsch)->Arg(1024)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_WeightedKabsch)->Args({1024, 0})->Args({1024, 3})->Unit(benchmark::kMicrosecond);
 
 // ------------------------------------------------------- descriptor kNN ----
 // FPFH-like descriptors (D = 33: three 11-bin histograms, each summing to
