@@ -296,6 +296,34 @@ TEST_CASE("symmetry: a non-symmetric room and a simulated street keep the right 
   CHECK(eadreg::SymmetryCheck(turns_only).check(source, shifted->T_target_source, tree, normals).ok);
 }
 
+TEST_CASE("symmetry: scans a metre apart keep the right answer ok though their ground rings align when shifted back",
+          "[symmetry]") {
+  // A sparse rural VLP-16 drive, each frame against the one before (as
+  // eadreg odometry registers it). Counting the ground, the answer shifted
+  // back along the road by about the motion lays the source's rings onto
+  // the target's and is better supported than the truth.
+  eadreg::sim::SimConfig cfg;
+  cfg.seed = 7003;
+  cfg.style = eadreg::sim::SceneStyle::rural_road;
+  cfg.sensor = eadreg::sim::SensorKind::vlp16;
+  eadreg::SymmetryCheckOptions with_ground;
+  with_ground.street_max_normal_vertical = 1.0;
+  int ok = 0, ok_with_ground = 0, frames = 0;
+  for (int frame = 13; frame <= 20; ++frame, ++frames) {
+    const eadreg::sim::ScanPair pair = eadreg::sim::make_pair(cfg, frame, -1);
+    const eadreg::Points3f source = eadreg::voxel_grid(pair.source.xyz, {}).points;
+    const eadreg::KdTree3f tree(eadreg::voxel_grid(pair.target.xyz, {}).points);
+    const eadreg::Points3f normals = eadreg::estimate_normals(tree, eadreg::NormalOptions{eadreg::Neighbourhood{3.0f, 48}});
+    const eadreg::SymmetryCheckResult r = eadreg::SymmetryCheck{}.check(source, pair.T_target_source, tree, normals);
+    CAPTURE(frame, r.answer_support, r.best_alternative_support, r.message);
+    CHECK(r.ok);
+    ok += r.ok;
+    ok_with_ground += eadreg::SymmetryCheck(with_ground).check(source, pair.T_target_source, tree, normals).ok;
+  }
+  CHECK(ok == frames);
+  CHECK(ok_with_ground < frames);
+}
+
 TEST_CASE("symmetry: bad input throws eadreg::invalid_argument", "[symmetry]") {
   const Case c = make_case(Scene::room, false);
   const eadreg::KdTree3f tree(c.target);

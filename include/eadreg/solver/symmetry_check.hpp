@@ -19,6 +19,10 @@
 // there it must only not be beaten (`street_shift_margin`): a right answer
 // shifted along a street keeps nearly all its support, while a wrong one
 // shifted back onto the truth gains the poles, car ends and cross streets.
+// Street shifts are scored on structure only (`street_max_normal_vertical`):
+// a sparse scanner's rings on the ground move with it, so between scans
+// taken a metre or two apart a shift back by the motion lays the source's
+// ground rings onto the target's and gains the ground (docs/result.md).
 #include <algorithm>
 #include <cmath>
 #include <string>
@@ -83,6 +87,9 @@ struct SymmetryCheckOptions {
   /// only (docs/result.md). Empty: none.
   std::vector<double> street_shifts_m = {1.0, 2.0};
   double street_shift_margin = 0.0;
+  /// max_normal_vertical of the support that street shifts and the answer
+  /// are compared by: structure only, not the ground.
+  double street_max_normal_vertical = 0.7;
   /// OpenMP threads: the alternatives are refined and scored side by side;
   /// any count gives the same result.
   int threads = 1;
@@ -96,6 +103,7 @@ struct SymmetryAlternative {
   std::string name;  ///< e.g. "+90 deg about the vertical"
   Transform T_target_source = Transform::Identity();
   double support = 0.0;
+  double answer_support = 0.0;  ///< the answer's, in the same measure (street shifts: structure only)
   bool same_as_answer = false;  ///< refined back onto the answer: not counted
   double required_margin = 0.0;  ///< the answer's support must exceed this one's by this much
 };
@@ -106,9 +114,11 @@ struct SymmetryCheckResult {
   /// answer but is better supported than it by min_support_margin: the
   /// refinement stopped in a local minimum next to it (-1: none).
   int better_nearby = -1;
-  double answer_support = 0.0;         ///< support() of the answer
-  double best_alternative_support = 0.0;
-  double margin = 0.0;                 ///< answer_support - best_alternative_support (1 when none counted)
+  double answer_support = 0.0;         ///< support() of the answer, every surface
+  double best_alternative_support = 0.0;  ///< of the alternative with the least margin
+  /// The least answer's support minus an alternative's, each pair in its own
+  /// measure (1 when none counted).
+  double margin = 0.0;
   int best_alternative = -1;           ///< index into alternatives, -1 when none counted
   Eigen::Vector3d vertical{0.0, 0.0, 1.0};  ///< the scene's vertical in the target frame
   std::vector<SymmetryAlternative> alternatives;
@@ -124,12 +134,14 @@ class SymmetryCheck {
   explicit SymmetryCheck(SymmetryCheckOptions o) : options(o) {}
 
   /// Fraction of `source` points that, warped by T_target_source, lie on a
-  /// target structure surface (nearest point within nn_gate_m, plane
-  /// distance within plane_gate_m, its normal at most max_normal_vertical
-  /// along `up`).
+  /// target surface (nearest point within nn_gate_m, plane distance within
+  /// plane_gate_m, its normal at most `max_normal_vertical` along `up`;
+  /// negative: options.max_normal_vertical).
   double support(const Points3f& source, const Transform& T_target_source, const KdTree3f& target_tree,
-                 const Points3f& target_normals, const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ()) const {
+                 const Points3f& target_normals, const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ(),
+                 double max_normal_vertical = -1.0) const {
     const Eigen::Vector3f upf = up.cast<float>();
+    const double max_vertical = max_normal_vertical < 0.0 ? options.max_normal_vertical : max_normal_vertical;
     if (source.cols() == 0) return 0.0;
     const float nn2 = static_cast<float>(options.nn_gate_m * options.nn_gate_m);
     Eigen::Index supported = 0;
@@ -142,7 +154,7 @@ class SymmetryCheck {
       const std::uint32_t j = found->first;
       const Eigen::Vector3f q = target_tree.points().col(j);
       if (!has_plane(target_normals.col(j))) continue;
-      if (std::abs(target_normals.col(j).dot(upf)) > options.max_normal_vertical) continue;
+      if (std::abs(target_normals.col(j).dot(upf)) > max_vertical) continue;
       if (std::abs(target_normals.col(j).dot(p - q)) <= options.plane_gate_m) ++supported;
     }
     return static_cast<double>(supported) / static_cast<double>(source.cols());
@@ -187,6 +199,10 @@ class SymmetryCheck {
     std::vector<Shift> shifts;
     const bool room = horizontal_std(target_tree.points(), up) < options.shifts_below_std_m;
     const std::vector<double>& shift_lengths = room ? options.shifts_m : options.street_shifts_m;
+    const double answer_structure_support =
+        room || shift_lengths.empty()
+            ? result.answer_support
+            : support(sample, T_target_source, target_tree, target_normals, up, options.street_max_normal_vertical);
     if (!shift_lengths.empty()) {
       double weight_a = 0.0, weight_b = 0.0;  // how much the normals constrain each wall axis
       for (Eigen::Index j = 0; j < target_normals.cols(); ++j) {
@@ -233,44 +249,48 @@ class SymmetryCheck {
       const auto& move = moves[static_cast<std::size_t>(m)];
       SymmetryAlternative& alt = result.alternatives[static_cast<std::size_t>(m)];
       alt.name = move.first;
-      alt.required_margin =
-          static_cast<std::size_t>(m) >= turn_count && !room ? options.street_shift_margin : options.min_support_margin;
+      const bool street_shift = static_cast<std::size_t>(m) >= turn_count && !room;
+      alt.required_margin = street_shift ? options.street_shift_margin : options.min_support_margin;
       alt.T_target_source = move.second * T_target_source;
       if (options.refine_iterations > 0) {
         alt.T_target_source = icp.refine(refine_sample, target_tree, target_normals, alt.T_target_source).T_target_source;
       }
-      alt.support = support(sample, alt.T_target_source, target_tree, target_normals, up);
+      alt.answer_support = street_shift ? answer_structure_support : result.answer_support;
+      alt.support = support(sample, alt.T_target_source, target_tree, target_normals, up,
+                            street_shift ? options.street_max_normal_vertical : options.max_normal_vertical);
       alt.same_as_answer = same_pose(alt.T_target_source, T_target_source);
     });
-    int failed = -1;  // the best supported alternative within its margin
-    double failed_support = 0.0;
+    int failed = -1;  // the alternative with the least margin among those within theirs
+    double failed_margin = 0.0;
     for (std::size_t a = 0; a < result.alternatives.size(); ++a) {
       const SymmetryAlternative& alt = result.alternatives[a];
       if (alt.same_as_answer) {
-        const bool better = alt.support - result.answer_support > options.min_support_margin;
+        const bool better = alt.support - alt.answer_support > options.min_support_margin;
         if (better && (result.better_nearby < 0 ||
                        alt.support > result.alternatives[static_cast<std::size_t>(result.better_nearby)].support)) {
           result.better_nearby = static_cast<int>(a);
         }
         continue;
       }
-      if (result.best_alternative < 0 || alt.support > result.best_alternative_support) {
+      const double margin = alt.answer_support - alt.support;
+      if (result.best_alternative < 0 || margin < result.margin) {
         result.best_alternative = static_cast<int>(a);
         result.best_alternative_support = alt.support;
+        result.margin = margin;
       }
-      if (result.answer_support - alt.support < alt.required_margin && (failed < 0 || alt.support > failed_support)) {
+      if (margin < alt.required_margin && (failed < 0 || margin < failed_margin)) {
         failed = static_cast<int>(a);
-        failed_support = alt.support;
+        failed_margin = margin;
       }
     }
-    result.margin = result.best_alternative >= 0 ? result.answer_support - result.best_alternative_support : 1.0;
+    if (result.best_alternative < 0) result.margin = 1.0;
     if (failed >= 0) {
       result.ok = false;
       const SymmetryAlternative& best = result.alternatives[static_cast<std::size_t>(failed)];
       result.message = std::string("ambiguous: the answer turned ") + best.name + " is " +
-                       (result.margin < 0.0 ? "better" : "about as well") + " supported (" +
+                       (failed_margin < 0.0 ? "better" : "about as well") + " supported (" +
                        std::to_string(best.support * 100.0) + "% of the points on a target surface against " +
-                       std::to_string(result.answer_support * 100.0) + "%, margin below " +
+                       std::to_string(best.answer_support * 100.0) + "%, margin below " +
                        std::to_string(best.required_margin * 100.0) + " points): a symmetric scene?";
     }
     return result;
@@ -295,8 +315,9 @@ class SymmetryCheck {
       throw invalid_argument("SymmetryCheckOptions: street_shift_margin must be in [-1, 1]");
     }
     if (!(o.nn_gate_m > 0.0) || !(o.plane_gate_m > 0.0)) throw invalid_argument("SymmetryCheckOptions: gates must be > 0");
-    if (!(o.max_normal_vertical > 0.0 && o.max_normal_vertical <= 1.0)) {
-      throw invalid_argument("SymmetryCheckOptions: max_normal_vertical must be in (0, 1]");
+    if (!(o.max_normal_vertical > 0.0 && o.max_normal_vertical <= 1.0) ||
+        !(o.street_max_normal_vertical > 0.0 && o.street_max_normal_vertical <= 1.0)) {
+      throw invalid_argument("SymmetryCheckOptions: max_normal_vertical and street_max_normal_vertical must be in (0, 1]");
     }
     if (o.threads < 1) throw invalid_argument("SymmetryCheckOptions: threads must be >= 1");
     require_valid(UprightPriorOptions{o.max_tilt_deg}, "SymmetryCheckOptions");
