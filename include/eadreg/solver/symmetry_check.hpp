@@ -103,7 +103,8 @@ struct SymmetryAlternative {
   std::string name;  ///< e.g. "+90 deg about the vertical"
   Transform T_target_source = Transform::Identity();
   double support = 0.0;
-  double answer_support = 0.0;  ///< the answer's, in the same measure (street shifts: structure only)
+  double answer_support = 0.0;  ///< the answer's, in the same measure
+  bool structure_only = false;  ///< both supports count structure only (street shifts)
   bool same_as_answer = false;  ///< refined back onto the answer: not counted
   double required_margin = 0.0;  ///< the answer's support must exceed this one's by this much
 };
@@ -255,6 +256,7 @@ class SymmetryCheck {
       if (options.refine_iterations > 0) {
         alt.T_target_source = icp.refine(refine_sample, target_tree, target_normals, alt.T_target_source).T_target_source;
       }
+      alt.structure_only = street_shift;
       alt.answer_support = street_shift ? answer_structure_support : result.answer_support;
       alt.support = support(sample, alt.T_target_source, target_tree, target_normals, up,
                             street_shift ? options.street_max_normal_vertical : options.max_normal_vertical);
@@ -289,7 +291,8 @@ class SymmetryCheck {
       const SymmetryAlternative& best = result.alternatives[static_cast<std::size_t>(failed)];
       result.message = std::string("ambiguous: the answer turned ") + best.name + " is " +
                        (failed_margin < 0.0 ? "better" : "about as well") + " supported (" +
-                       std::to_string(best.support * 100.0) + "% of the points on a target surface against " +
+                       std::to_string(best.support * 100.0) + "% of the points on target " +
+                       (best.structure_only ? "structure" : "surfaces") + " against " +
                        std::to_string(best.answer_support * 100.0) + "%, margin below " +
                        std::to_string(best.required_margin * 100.0) + " points): a symmetric scene?";
     }
