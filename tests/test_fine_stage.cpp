@@ -44,14 +44,26 @@ eadreg::Transform perturbed(const eadreg::Transform& T) {
   return D * T;
 }
 
-eadreg::Transform run_fine_levels(const FineScene& s, const eadreg::Transform& start, eadreg::FineState state) {
+eadreg::DdimScheduler model_scheduler(const FineScene& s) {
   const auto& h = s.model->hyper();
-  const eadreg::DdimScheduler scheduler(h.training_steps, eadreg::noise_schedule_from_string(h.noise_schedule));
+  return eadreg::DdimScheduler(h.training_steps, eadreg::noise_schedule_from_string(h.noise_schedule));
+}
+
+/// The fine step settings the model was trained with.
+eadreg::FineStepSettings model_settings(const FineScene& s) {
+  const auto& h = s.model->hyper();
   eadreg::FineStepSettings settings;
   settings.K = h.fine_k;
   settings.sampling_steps = h.sampling_steps;
   settings.time_embedding_dim = h.time_embedding_dim;
   settings.logit_scale = static_cast<float>(h.fine_logit_scale);
+  return settings;
+}
+
+eadreg::Transform run_fine_levels(const FineScene& s, const eadreg::Transform& start, eadreg::FineState state) {
+  const auto& h = s.model->hyper();
+  const eadreg::DdimScheduler scheduler = model_scheduler(s);
+  eadreg::FineStepSettings settings = model_settings(s);
   settings.state = state;
   std::mt19937_64 rng(5);
   eadreg::Transform T = start;
@@ -93,10 +105,8 @@ TEST_CASE("fine stage: the diffusion state C_t is an input that changes the answ
 TEST_CASE("fine stage: refine_level_from rejects a C_T of the wrong shape", "[fine]") {
   const FineScene& s = fine_scene();
   const auto& h = s.model->hyper();
-  const eadreg::DdimScheduler scheduler(h.training_steps, eadreg::noise_schedule_from_string(h.noise_schedule));
-  eadreg::FineStepSettings settings;
-  settings.K = h.fine_k;
-  settings.time_embedding_dim = h.time_embedding_dim;
+  const eadreg::DdimScheduler scheduler = model_scheduler(s);
+  const eadreg::FineStepSettings settings = model_settings(s);
   std::mt19937_64 rng(0);
   const eadreg::KdTree3f tree(s.target.levels[1].points);
   const Eigen::MatrixXf wrong = Eigen::MatrixXf::Zero(h.fine_k + 1, s.source.levels[1].points.cols());
@@ -107,13 +117,8 @@ TEST_CASE("fine stage: refine_level_from rejects a C_T of the wrong shape", "[fi
 
 TEST_CASE("fine stage: the re-weighted solve acts on a level's last step only", "[fine]") {
   const FineScene& s = fine_scene();
-  const auto& h = s.model->hyper();
-  const eadreg::DdimScheduler scheduler(h.training_steps, eadreg::noise_schedule_from_string(h.noise_schedule));
-  eadreg::FineStepSettings settings;
-  settings.K = h.fine_k;
-  settings.sampling_steps = h.sampling_steps;
-  settings.time_embedding_dim = h.time_embedding_dim;
-  settings.logit_scale = static_cast<float>(h.fine_logit_scale);
+  const eadreg::DdimScheduler scheduler = model_scheduler(s);
+  eadreg::FineStepSettings settings = model_settings(s);
   const eadreg::KdTree3f tree(s.target.levels[1].points);
   const auto run = [&](const eadreg::RobustKabschOptions& last) {
     settings.last_step_solve = last;

@@ -19,6 +19,14 @@ eadreg::Points3d random_points(Eigen::Index n, double half_extent, std::mt19937_
   return p;
 }
 
+/// T applied to `source`, each point moved by Gaussian noise of `sigma` per axis.
+eadreg::Points3d noisy_image(const eadreg::Transform& T, const eadreg::Points3d& source, double sigma, std::mt19937_64& rng) {
+  std::normal_distribution<double> noise(0.0, sigma);
+  eadreg::Points3d target = eadreg::transform_points(T, source);
+  for (Eigen::Index i = 0; i < target.cols(); ++i) target.col(i) += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+  return target;
+}
+
 double max_abs_diff(const eadreg::Transform& a, const eadreg::Transform& b) { return (a - b).cwiseAbs().maxCoeff(); }
 
 double weighted_cost(const eadreg::Transform& T, const eadreg::Points3d& p, const eadreg::Points3d& q,
@@ -88,12 +96,10 @@ TEST_CASE("weighted_kabsch accepts float input and weights", "[geometry][solver]
 
 TEST_CASE("weighted_kabsch minimises the weighted cost with noisy data", "[geometry][solver]") {
   std::mt19937_64 rng(14);
-  std::normal_distribution<double> noise(0.0, 0.05);
   std::uniform_real_distribution<double> weight(0.0, 1.0);
   const eadreg::Transform T_gt = eadreg::random_rigid_transform(rng, 30.0, 5.0);
   const eadreg::Points3d source = random_points(100, 10.0, rng);
-  eadreg::Points3d target = eadreg::transform_points(T_gt, source);
-  for (Eigen::Index i = 0; i < target.cols(); ++i) target.col(i) += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+  const eadreg::Points3d target = noisy_image(T_gt, source, 0.05, rng);
   Eigen::VectorXd w(100);
   for (Eigen::Index i = 0; i < 100; ++i) w(i) = weight(rng);
   const auto result = eadreg::weighted_kabsch(source, target, w);
@@ -248,8 +254,7 @@ TEST_CASE("robust_weighted_kabsch: no re-weighting is eq. 9 itself", "[geometry]
   std::mt19937_64 rng(31);
   const eadreg::Transform T_gt = eadreg::random_rigid_transform(rng, 30.0, 5.0);
   const eadreg::Points3d source = random_points(100, 20.0, rng);
-  eadreg::Points3d target = eadreg::transform_points(T_gt, source);
-  target += 0.05 * random_points(100, 1.0, rng);
+  const eadreg::Points3d target = noisy_image(T_gt, source, 0.05, rng);
   const Eigen::VectorXd w = Eigen::VectorXd::Ones(100);
   const auto plain = eadreg::weighted_kabsch(source, target, w);
   const auto robust = eadreg::robust_weighted_kabsch(source, target, w, eadreg::RobustKabschOptions{0, 0.3});
@@ -259,12 +264,10 @@ TEST_CASE("robust_weighted_kabsch: no re-weighting is eq. 9 itself", "[geometry]
 
 TEST_CASE("robust_weighted_kabsch discounts gross outliers that a plain solve follows", "[geometry][solver]") {
   std::mt19937_64 rng(32);
-  std::normal_distribution<double> noise(0.0, 0.02);
   for (int trial = 0; trial < 10; ++trial) {
     const eadreg::Transform T_gt = eadreg::random_rigid_transform(rng, 30.0, 5.0);
     const eadreg::Points3d source = random_points(400, 30.0, rng);
-    eadreg::Points3d target = eadreg::transform_points(T_gt, source);
-    for (Eigen::Index i = 0; i < target.cols(); ++i) target.col(i) += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+    eadreg::Points3d target = noisy_image(T_gt, source, 0.02, rng);
     // A fifth of the correspondences 2 m off, all the same way: a bias, not noise.
     for (Eigen::Index i = 0; i < target.cols(); i += 5) target.col(i) += Eigen::Vector3d(0.0, 0.0, 2.0) * (source(0, i) > 0 ? 1 : -1);
     const Eigen::VectorXd w = Eigen::VectorXd::Ones(400);

@@ -47,7 +47,8 @@ WeightedKabschResult robust_weighted_kabsch(const Eigen::MatrixBase<DerivedSourc
     const Eigen::Vector3d t = result.T_target_source.topRightCorner<3, 1>();
     const Eigen::ArrayXd r2 = ((R * p).colwise() + t - q).colwise().squaredNorm().transpose().array();
     const Eigen::VectorXd reweighted = (w.array() * (c2 / (c2 + r2)).square()).matrix();
-    WeightedKabschResult next = weighted_kabsch(p, q, reweighted, solve);
+    // The input was checked by the first solve, and the new weights are w scaled into (0, 1].
+    WeightedKabschResult next = detail::solve_weighted_kabsch(p, q, reweighted, solve);
     if (!next.ok()) break;
     result = next;
   }

@@ -103,8 +103,7 @@ struct SymmetryAlternative {
   std::string name;  ///< e.g. "+90 deg about the vertical"
   Transform T_target_source = Transform::Identity();
   double support = 0.0;
-  double answer_support = 0.0;  ///< the answer's, in the same measure
-  bool structure_only = false;  ///< both supports count structure only (street shifts)
+  bool structure_only = false;  ///< scored, and compared with the answer, on structure only (street shifts)
   bool same_as_answer = false;  ///< refined back onto the answer: not counted
   double required_margin = 0.0;  ///< the answer's support must exceed this one's by this much
 };
@@ -116,6 +115,7 @@ struct SymmetryCheckResult {
   /// refinement stopped in a local minimum next to it (-1: none).
   int better_nearby = -1;
   double answer_support = 0.0;         ///< support() of the answer, every surface
+  double answer_structure_support = 0.0;  ///< the same on structure only, where street shifts ran
   double best_alternative_support = 0.0;  ///< of the alternative with the least margin
   /// The least answer's support minus an alternative's, each pair in its own
   /// measure (1 when none counted).
@@ -136,13 +136,10 @@ class SymmetryCheck {
 
   /// Fraction of `source` points that, warped by T_target_source, lie on a
   /// target surface (nearest point within nn_gate_m, plane distance within
-  /// plane_gate_m, its normal at most `max_normal_vertical` along `up`;
-  /// negative: options.max_normal_vertical).
+  /// plane_gate_m, its normal at most `max_normal_vertical` along `up`).
   double support(const Points3f& source, const Transform& T_target_source, const KdTree3f& target_tree,
-                 const Points3f& target_normals, const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ(),
-                 double max_normal_vertical = -1.0) const {
+                 const Points3f& target_normals, const Eigen::Vector3d& up, double max_normal_vertical) const {
     const Eigen::Vector3f upf = up.cast<float>();
-    const double max_vertical = max_normal_vertical < 0.0 ? options.max_normal_vertical : max_normal_vertical;
     if (source.cols() == 0) return 0.0;
     const float nn2 = static_cast<float>(options.nn_gate_m * options.nn_gate_m);
     Eigen::Index supported = 0;
@@ -155,7 +152,7 @@ class SymmetryCheck {
       const std::uint32_t j = found->first;
       const Eigen::Vector3f q = target_tree.points().col(j);
       if (!has_plane(target_normals.col(j))) continue;
-      if (std::abs(target_normals.col(j).dot(upf)) > max_vertical) continue;
+      if (std::abs(target_normals.col(j).dot(upf)) > max_normal_vertical) continue;
       if (std::abs(target_normals.col(j).dot(p - q)) <= options.plane_gate_m) ++supported;
     }
     return static_cast<double>(supported) / static_cast<double>(source.cols());
@@ -185,7 +182,7 @@ class SymmetryCheck {
     Eigen::Vector3d up, wall_a, wall_b;
     dominant_axes(target_normals, up, wall_a, wall_b);
     result.vertical = up;
-    result.answer_support = support(sample, T_target_source, target_tree, target_normals, up);
+    result.answer_support = support(sample, T_target_source, target_tree, target_normals, up, options.max_normal_vertical);
     const Eigen::Vector3d centre = (T_target_source.topLeftCorner<3, 3>() * sample.cast<double>().rowwise().mean() +
                                     T_target_source.topRightCorner<3, 1>());
     struct Turn {
@@ -200,10 +197,10 @@ class SymmetryCheck {
     std::vector<Shift> shifts;
     const bool room = horizontal_std(target_tree.points(), up) < options.shifts_below_std_m;
     const std::vector<double>& shift_lengths = room ? options.shifts_m : options.street_shifts_m;
-    const double answer_structure_support =
-        room || shift_lengths.empty()
-            ? result.answer_support
-            : support(sample, T_target_source, target_tree, target_normals, up, options.street_max_normal_vertical);
+    if (!room && !shift_lengths.empty()) {
+      result.answer_structure_support =
+          support(sample, T_target_source, target_tree, target_normals, up, options.street_max_normal_vertical);
+    }
     if (!shift_lengths.empty()) {
       double weight_a = 0.0, weight_b = 0.0;  // how much the normals constrain each wall axis
       for (Eigen::Index j = 0; j < target_normals.cols(); ++j) {
@@ -257,24 +254,26 @@ class SymmetryCheck {
         alt.T_target_source = icp.refine(refine_sample, target_tree, target_normals, alt.T_target_source).T_target_source;
       }
       alt.structure_only = street_shift;
-      alt.answer_support = street_shift ? answer_structure_support : result.answer_support;
       alt.support = support(sample, alt.T_target_source, target_tree, target_normals, up,
                             street_shift ? options.street_max_normal_vertical : options.max_normal_vertical);
       alt.same_as_answer = same_pose(alt.T_target_source, T_target_source);
     });
+    const auto answer_support_for = [&result](const SymmetryAlternative& alt) {
+      return alt.structure_only ? result.answer_structure_support : result.answer_support;
+    };
     int failed = -1;  // the alternative with the least margin among those within theirs
     double failed_margin = 0.0;
     for (std::size_t a = 0; a < result.alternatives.size(); ++a) {
       const SymmetryAlternative& alt = result.alternatives[a];
       if (alt.same_as_answer) {
-        const bool better = alt.support - alt.answer_support > options.min_support_margin;
+        const bool better = alt.support - answer_support_for(alt) > options.min_support_margin;
         if (better && (result.better_nearby < 0 ||
                        alt.support > result.alternatives[static_cast<std::size_t>(result.better_nearby)].support)) {
           result.better_nearby = static_cast<int>(a);
         }
         continue;
       }
-      const double margin = alt.answer_support - alt.support;
+      const double margin = answer_support_for(alt) - alt.support;
       if (result.best_alternative < 0 || margin < result.margin) {
         result.best_alternative = static_cast<int>(a);
         result.best_alternative_support = alt.support;
@@ -293,7 +292,7 @@ class SymmetryCheck {
                        (failed_margin < 0.0 ? "better" : "about as well") + " supported (" +
                        std::to_string(best.support * 100.0) + "% of the points on target " +
                        (best.structure_only ? "structure" : "surfaces") + " against " +
-                       std::to_string(best.answer_support * 100.0) + "%, margin below " +
+                       std::to_string(answer_support_for(best) * 100.0) + "%, margin below " +
                        std::to_string(best.required_margin * 100.0) + " points): a symmetric scene?";
     }
     return result;

@@ -16,6 +16,7 @@
 // failure; we normalise exactly and report the failure instead.
 #include <cmath>
 #include <string>
+#include <utility>
 
 #include <Eigen/Core>
 #include <Eigen/SVD>
@@ -77,6 +78,55 @@ struct WeightedKabschResult {
   bool ok() const { return status == RigidSolveStatus::ok; }
 };
 
+namespace detail {
+/// Eq. 9 on input weighted_kabsch() has already checked: finite points,
+/// matching sizes, weights finite and >= 0, valid options.
+inline WeightedKabschResult solve_weighted_kabsch(const Eigen::Matrix<double, 3, Eigen::Dynamic>& p,
+                                                  const Eigen::Matrix<double, 3, Eigen::Dynamic>& q, Eigen::VectorXd w,
+                                                  const WeightedKabschOptions& options) {
+  WeightedKabschResult result;
+  const double total = w.sum();
+  result.nonzero_weights = (w.array() > 0.0).count();
+  result.effective_points = total > 0.0 ? total * total / w.squaredNorm() : 0.0;
+  if (!(total >= options.min_total_weight) || total <= 0.0) {
+    result.status = RigidSolveStatus::zero_weights;
+    return result;
+  }
+  if (result.nonzero_weights < 3 || result.effective_points < options.min_effective_points * (1.0 - 1e-9)) {
+    result.status = RigidSolveStatus::too_few_points;
+    return result;
+  }
+
+  w /= total;
+  const Eigen::Vector3d p_mean = p * w;
+  const Eigen::Vector3d q_mean = q * w;
+  const Eigen::Matrix<double, 3, Eigen::Dynamic> p_centred = p.colwise() - p_mean;
+  const Eigen::Matrix<double, 3, Eigen::Dynamic> q_centred = q.colwise() - q_mean;
+  const Eigen::Matrix3d H = p_centred * w.asDiagonal() * q_centred.transpose();
+
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  result.singular_values = svd.singularValues();
+  const double scale = std::sqrt(p.colwise().squaredNorm().dot(w)) * std::sqrt(q.colwise().squaredNorm().dot(w));
+  const double s1 = result.singular_values(0), s2 = result.singular_values(1);
+  if (!(s1 > options.min_relative_spread * scale) || !(s2 > options.min_singular_ratio * s1)) {
+    result.status = RigidSolveStatus::degenerate_geometry;
+    return result;
+  }
+
+  const Eigen::Matrix3d& U = svd.matrixU();
+  const Eigen::Matrix3d& V = svd.matrixV();
+  const Eigen::Vector3d fix(1.0, 1.0, (V * U.transpose()).determinant() < 0.0 ? -1.0 : 1.0);
+  const Eigen::Matrix3d R = V * fix.asDiagonal() * U.transpose();
+  const Eigen::Vector3d t = q_mean - R * p_mean;
+
+  result.T_target_source.topLeftCorner<3, 3>() = R;
+  result.T_target_source.topRightCorner<3, 1>() = t;
+  result.weighted_rms_residual = std::sqrt(((R * p).colwise() + t - q).colwise().squaredNorm().dot(w));
+  result.status = RigidSolveStatus::ok;
+  return result;
+}
+}  // namespace detail
+
 /// Solves eq. 9 for T_target_source from correspondences source.col(i) ↔
 /// target.col(i) with weights(i) ≥ 0. Source and target are 3xN float or
 /// double matrices; weights is a length-N vector.
@@ -121,46 +171,7 @@ WeightedKabschResult weighted_kabsch(const Eigen::MatrixBase<DerivedSource>& sou
     }
   }
 
-  WeightedKabschResult result;
-  const double total = w.sum();
-  result.nonzero_weights = (w.array() > 0.0).count();
-  result.effective_points = total > 0.0 ? total * total / w.squaredNorm() : 0.0;
-  if (!(total >= options.min_total_weight) || total <= 0.0) {
-    result.status = RigidSolveStatus::zero_weights;
-    return result;
-  }
-  if (result.nonzero_weights < 3 || result.effective_points < options.min_effective_points * (1.0 - 1e-9)) {
-    result.status = RigidSolveStatus::too_few_points;
-    return result;
-  }
-
-  w /= total;
-  const Eigen::Vector3d p_mean = p * w;
-  const Eigen::Vector3d q_mean = q * w;
-  const Eigen::Matrix<double, 3, Eigen::Dynamic> p_centred = p.colwise() - p_mean;
-  const Eigen::Matrix<double, 3, Eigen::Dynamic> q_centred = q.colwise() - q_mean;
-  const Eigen::Matrix3d H = p_centred * w.asDiagonal() * q_centred.transpose();
-
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  result.singular_values = svd.singularValues();
-  const double scale = std::sqrt(p.colwise().squaredNorm().dot(w)) * std::sqrt(q.colwise().squaredNorm().dot(w));
-  const double s1 = result.singular_values(0), s2 = result.singular_values(1);
-  if (!(s1 > options.min_relative_spread * scale) || !(s2 > options.min_singular_ratio * s1)) {
-    result.status = RigidSolveStatus::degenerate_geometry;
-    return result;
-  }
-
-  const Eigen::Matrix3d& U = svd.matrixU();
-  const Eigen::Matrix3d& V = svd.matrixV();
-  const Eigen::Vector3d fix(1.0, 1.0, (V * U.transpose()).determinant() < 0.0 ? -1.0 : 1.0);
-  const Eigen::Matrix3d R = V * fix.asDiagonal() * U.transpose();
-  const Eigen::Vector3d t = q_mean - R * p_mean;
-
-  result.T_target_source.topLeftCorner<3, 3>() = R;
-  result.T_target_source.topRightCorner<3, 1>() = t;
-  result.weighted_rms_residual = std::sqrt(((R * p).colwise() + t - q).colwise().squaredNorm().dot(w));
-  result.status = RigidSolveStatus::ok;
-  return result;
+  return detail::solve_weighted_kabsch(p, q, std::move(w), options);
 }
 
 }  // namespace eadreg
