@@ -224,6 +224,15 @@ const std::vector<OptionSetter>& option_setters() {
          o.descriptor_radii = std::move(radii);
        },
        [](const O& o) { return py::cast(o.descriptor_radii); }},
+      {"detector_sigma_power",  // None: the model's
+       [](O& o, py::handle v) {
+         if (v.is_none()) {
+           o.detector_sigma_power.reset();
+         } else {
+           o.detector_sigma_power = static_cast<float>(real_option("detector_sigma_power", v, 0.01, 16.0));
+         }
+       },
+       [](const O& o) { return o.detector_sigma_power ? py::cast(*o.detector_sigma_power) : py::none(); }},
       {"only_coarse", [](O& o, py::handle v) { o.fine.enabled = !bool_option("only_coarse", v); },
        [](const O& o) { return py::cast(!o.fine.enabled); }},
       {"use_gmm", [](O& o, py::handle v) { o.gmm.enabled = bool_option("use_gmm", v); },

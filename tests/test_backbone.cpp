@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <random>
 #include <string>
@@ -257,4 +258,41 @@ TEST_CASE("The pipeline picks its superpoints and descriptors from the learned b
   wrong.set_string("descriptor_type", "learned");
   add_backbone(wrong, 9);
   CHECK_THROWS_WITH(eadreg::LearnedPipeline(eadreg::Model::from_weights(wrong), options), Catch::Contains("8-d"));
+}
+
+TEST_CASE("The learned detector's sigma power: the model's, the option's, and bad values", "[backbone][pipeline]") {
+  eadreg::WeightsFile w = eadreg_test::fixture_weights(7);
+  w.set_string("descriptor_type", "learned");
+  add_backbone(w, 9, 2048);
+  eadreg::PipelineOptions options;
+  options.levels = {256, 512, 1024};
+  const eadreg::Points3f cloud = random_cloud(20000, 11);
+  const eadreg::LearnedPipeline paper_weights(eadreg::Model::from_weights(w), options);
+  CHECK(paper_weights.descriptor.detector_sigma_power == 1.0f);  // absent from the file: the paper's w = 1/(σ + 1e-5)
+  const eadreg::CloudFeatures plain = paper_weights.describe(cloud, 0);
+
+  w.set_float("detector_sigma_power", 4.0);
+  const eadreg::LearnedPipeline sharp(eadreg::Model::from_weights(w), options);
+  CHECK(sharp.descriptor.detector_sigma_power == 4.0f);
+  const eadreg::CloudFeatures sharpened = sharp.describe(cloud, 0);
+  // A larger power keeps more of the superpoints where σ is small.
+  CHECK(sharpened.levels[0].uncertainties.mean() < 0.95f * plain.levels[0].uncertainties.mean());
+
+  // The option overrides the model's power: p = 1 on this model is the plain pick.
+  eadreg::PipelineOptions back = options;
+  back.detector_sigma_power = 1.0f;
+  const eadreg::CloudFeatures overridden = eadreg::LearnedPipeline(eadreg::Model::from_weights(w), back).describe(cloud, 0);
+  CHECK(overridden.levels[0].points == plain.levels[0].points);
+  CHECK(overridden.levels[0].uncertainties == plain.levels[0].uncertainties);
+
+  for (const float bad : {0.0f, -1.0f, 17.0f, std::numeric_limits<float>::quiet_NaN()}) {
+    eadreg::PipelineOptions o = options;
+    o.detector_sigma_power = bad;
+    CHECK_THROWS_WITH(eadreg::LearnedPipeline(eadreg::Model::from_weights(w), o).check_options(),
+                      Catch::Contains("detector_sigma_power"));
+    if (std::isnan(bad)) continue;  // a weights file refuses NaN itself
+    eadreg::WeightsFile file = w;
+    file.set_float("detector_sigma_power", bad);
+    CHECK_THROWS_WITH(eadreg::LearnedPipeline(eadreg::Model::from_weights(file), options), Catch::Contains("detector_sigma_power"));
+  }
 }

@@ -251,8 +251,9 @@ def test_api(args):
     assert kitti["icp_normals"] == "voxels" and kitti["icp_normal_voxels"] == 8, (kitti["icp_normals"], kitti["icp_normal_voxels"])
     assert kitti["scale"] == "auto" and kitti["min_scene_std_m"] == 6.0, (kitti["scale"], kitti["min_scene_std_m"])
     assert kitti["max_tilt_deg"] == 90.0, kitti["max_tilt_deg"]
+    assert kitti["detector_sigma_power"] is None, kitti["detector_sigma_power"]  # the model's
     for name, bad in [("scale", "half"), ("scale", 0.0), ("scale", float("nan")), ("icp_normals", "planes"), ("icp_normals", 3),
-                      ("max_tilt_deg", 181.0)]:
+                      ("max_tilt_deg", 181.0), ("detector_sigma_power", 0.0), ("detector_sigma_power", "4")]:
         try:
             eadreg.align(tiny, tiny, model=model, **{name: bad})
         except (ValueError, TypeError) as e:

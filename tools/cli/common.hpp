@@ -27,7 +27,7 @@ constexpr io::NonFinite kScanPolicy = io::NonFinite::drop_where_allowed;
 
 /// Options every registering subcommand accepts.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "icp-normals", "icp-normal-voxel", "icp-normal-voxels", "icp-normal-min-spread", "icp-target-points", "min-consistent", "retry-K", "fine-state", "final-reweightings", "final-reweight-scale", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction", "min-scene-std", "scale", "max-tilt"};
+  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "detector-sigma-power", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "icp-normals", "icp-normal-voxel", "icp-normal-voxels", "icp-normal-min-spread", "icp-target-points", "min-consistent", "retry-K", "fine-state", "final-reweightings", "final-reweight-scale", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction", "min-scene-std", "scale", "max-tilt"};
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
@@ -144,6 +144,7 @@ inline PipelineOptions pipeline_options(const Args& args, const std::string& def
   o.seed = static_cast<std::uint64_t>(args.integer("seed", 0, 0, (1LL << 62)));
   if (args.has("levels")) o.levels = parse_levels(args.get("levels", ""));
   if (args.has("radius")) o.descriptor_radii = {radius_option(args)};
+  if (args.has("detector-sigma-power")) o.detector_sigma_power = static_cast<float>(args.real("detector-sigma-power", 1.0, 0.01, 16.0));
   o.fine.enabled = !args.flag("only-coarse");
   o.gmm.enabled = !args.flag("no-gmm");
   if (args.flag("no-ground-mask")) o.gmm.mask_ground = false;

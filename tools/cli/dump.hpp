@@ -89,7 +89,7 @@ inline bool write_dense_pair(const std::string& dir, const Points3f& source, con
 inline int cmd_dump(const std::vector<std::string>& argv) {
   const Args args(argv,
                   {"kitti", "seq", "interval", "pairs", "scans", "out", "levels", "copies", "augment-yaw", "augment-tilt",
-                   "seed", "clusters", "name", "radius", "bgmm-distance", "ground-band", "weights", "candidates", "local-k",
+                   "seed", "clusters", "name", "radius", "bgmm-distance", "ground-band", "weights", "detector-sigma-power", "candidates", "local-k",
                    "context-k"},
                   {"no-ground-mask", "dense"});
   if (!args.positional().empty()) throw usage_error("dump takes no positional argument, found '" + args.positional()[0] + "'");
@@ -124,6 +124,11 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
                         weights.get_string("descriptor_type", "fpfh") + "'); FPFH dumps need no weights");
     }
     learned.bind(weights);
+    if (args.has("detector-sigma-power")) {
+      learned.detector_sigma_power = static_cast<float>(args.real("detector-sigma-power", 1.0, 0.01, 16.0));
+    }
+  } else if (args.has("detector-sigma-power")) {
+    throw usage_error("--detector-sigma-power weights the learned detector; it needs --weights");
   }
   // --dense: the backbone's training input instead of superpoints.
   const bool dense = args.flag("dense");

@@ -41,7 +41,8 @@ const char* kEvalUsage =
 const char* kDumpUsage =
     "  eadreg dump (--kitti ROOT --seq SS [--interval 10] | --pairs FILE --scans DIR) --out DIR\n"
     "              [--levels 256,512,1024] [--copies N] [--augment-yaw DEG] [--augment-tilt DEG] [--seed S]\n"
-    "              [--radius R] [--bgmm-distance mean|bhattacharyya] [--no-ground-mask] [--ground-band M]\n";
+    "              [--radius R] [--bgmm-distance mean|bhattacharyya] [--no-ground-mask] [--ground-band M]\n"
+    "              [--weights F [--detector-sigma-power P] | --dense [--candidates M] [--local-k k] [--context-k k]]\n";
 const char* kViewUsage =
     "  eadreg view SRC TGT --out FILE.png|svg [--T F] [--gt F] [--weights F] [--correspondences N]\n"
     "              [--correct-within M] [pipeline options]   (T files: 12 or 16 numbers, row-major)\n";
@@ -63,6 +64,7 @@ const char* kPipelineUsage =
     "                  --min-scene-std M (refuse scenes narrower than M times the scale; 0: never)\n"
     "                  --max-tilt DEG (drop coarse answers tilting the vertical by more; 180: keep all)\n"
     "                  --fine-state real|zero|noise (what F_f sees as C_t; zero/noise are ablations)\n"
+    "                  --detector-sigma-power P (learned models: w = 1/(sigma^P + 1e-5) picks the superpoints; default the model's)\n"
     "                  --final-reweightings N (3; 0: the fine stage's last solve unweighted, eq. 14)\n"
     "                  --final-reweight-scale C (0.3: its Geman-McClure scale, in the clouds' units)\n"
     "                  --verify-confidence C --verify-inliers R --verify-structure R --verify-weak R\n"

@@ -3,10 +3,11 @@
 // FpfhDescriptor (docs/detector.md). It picks M candidates by plain FPS,
 // runs the backbone (nn/backbone_net.hpp) on them, and detects the
 // superpoints of every level by weighted FPS over the candidates with
-// w = 1/(σ + 1e-5) (paper §3.1); a superpoint's descriptor is its
-// candidate's and its u (eq. 5) is σ.
+// w = 1/(σ^p + 1e-5) (paper §3.1 has p = 1); a superpoint's descriptor is
+// its candidate's and its u (eq. 5) is σ.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <memory>
 #include <numeric>
 #include <string>
@@ -98,16 +99,33 @@ struct LearnedDescriptor {
 
   std::shared_ptr<const BackboneNet> net;
   NormalOptions normals{};  ///< the ground mask's normals only (features/ground.hpp)
+  /// p of the detector's w = 1/(σ^p + 1e-5). A larger p keeps the
+  /// superpoints where σ, the expected distance to a partner in the other
+  /// scan, is small (docs/detector.md). bind() sets the model's.
+  float detector_sigma_power = 1.0f;
 
-  /// Builds the network from a model's `backbone.*` tensors.
-  void bind(const WeightsFile& weights) { net = std::make_shared<const BackboneNet>(BackboneNet::from_weights(weights)); }
+  /// Builds the network from a model's `backbone.*` tensors and reads its
+  /// `detector_sigma_power` (1, the paper's weights, when absent).
+  void bind(const WeightsFile& weights) {
+    net = std::make_shared<const BackboneNet>(BackboneNet::from_weights(weights));
+    detector_sigma_power = static_cast<float>(weights.get_float("detector_sigma_power", 1.0));
+    require_valid_sigma_power(detector_sigma_power, weights.name());
+  }
   int dimension() const { return static_cast<int>(require_net().dimension()); }
+
+  /// Throws invalid_argument unless 0 < p <= 16 (beyond that σ^p underflows).
+  static void require_valid_sigma_power(float p, const std::string& where) {
+    if (!(p > 0.0f && p <= 16.0f)) {
+      throw invalid_argument(where + ": detector_sigma_power must be in (0, 16], found " + std::to_string(p));
+    }
+  }
 
   /// Candidates, backbone and σ-weighted FPS for levels of `sizes`
   /// superpoints (coarse first; nested as SuperpointDetector nests them).
   DetectedLevels detect_and_describe(const Points3f& dense, const KdTree3f& tree, const std::vector<std::size_t>& sizes) const {
     using clock = std::chrono::steady_clock;
     const BackboneNet& n = require_net();
+    require_valid_sigma_power(detector_sigma_power, "LearnedDescriptor");
     const auto t0 = clock::now();
     const BackboneGraph graph = backbone_graph(dense, tree, n.candidates(), n.local_k(), n.context_k());
     const auto t1 = clock::now();
@@ -115,7 +133,8 @@ struct LearnedDescriptor {
     const auto t2 = clock::now();
     SuperpointDetector<GivenWeights> detector;
     detector.sizes = sizes;
-    detector.wfps.weights.sigma_per_point = out.sigma;
+    detector.wfps.weights.sigma_per_point =
+        detector_sigma_power == 1.0f ? out.sigma : Eigen::VectorXf(out.sigma.array().pow(detector_sigma_power));
     std::vector<SuperpointLevel> picked = detector(graph.candidate_points);
     DetectedLevels d;
     if (!picked.empty()) {

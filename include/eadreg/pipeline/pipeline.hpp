@@ -10,6 +10,7 @@
 #include <limits>
 #include <memory>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <string>
 #include <type_traits>
@@ -164,6 +165,9 @@ struct DenseStageOptions {
 struct PipelineOptions {
   std::vector<std::size_t> levels;  ///< superpoints per level, coarse first; empty = the model's
   std::vector<float> descriptor_radii{1.2f};  ///< FPFH radius per level, coarse first; the last repeats (m)
+  /// The learned detector's p in w = 1/(σ^p + 1e-5); empty = the model's
+  /// (LearnedDescriptor::detector_sigma_power). FPFH models ignore it.
+  std::optional<float> detector_sigma_power;
   InputOptions input{};
   GmmStageOptions gmm{};
   CoarseStageOptions coarse{};
@@ -330,7 +334,9 @@ void describe_levels(CloudFeatures& f, const Detector& detector, const Descripto
   Eigen::MatrixXf coarse_knn_squared_distances;
   if constexpr (detail::has_detect_and_describe<Descriptor>::value) {
     // A learned backbone detects its superpoints from its own σ (features/learned_backbone.hpp).
-    DetectedLevels d = descriptor.detect_and_describe(f.dense, *f.dense_tree, detector.sizes);
+    Descriptor policy = descriptor;
+    if (options.detector_sigma_power) policy.detector_sigma_power = *options.detector_sigma_power;
+    DetectedLevels d = policy.detect_and_describe(f.dense, *f.dense_tree, detector.sizes);
     f.levels.resize(d.levels.size());
     for (std::size_t l = 0; l < d.levels.size(); ++l) {
       f.levels[l].points = std::move(d.levels[l].points);
@@ -1088,6 +1094,9 @@ class Pipeline {
   void validate_options() const {
     if (options.threads < 1) throw invalid_argument("Pipeline: threads must be >= 1, got " + std::to_string(options.threads));
     if (options.descriptor_radii.empty()) throw invalid_argument("Pipeline: descriptor_radii is empty");
+    if (options.detector_sigma_power) {
+      LearnedDescriptor::require_valid_sigma_power(*options.detector_sigma_power, "Pipeline: detector_sigma_power");
+    }
     for (float radius : options.descriptor_radii) {
       if (!(radius > 0.0f)) throw invalid_argument("Pipeline: descriptor radii must be > 0");
     }
