@@ -295,4 +295,9 @@ TEST_CASE("The learned detector's sigma power: the model's, the option's, and ba
     file.set_float("detector_sigma_power", bad);
     CHECK_THROWS_WITH(eadreg::LearnedPipeline(eadreg::Model::from_weights(file), options), Catch::Contains("detector_sigma_power"));
   }
+  // FPFH picks its superpoints without σ: the option is refused, not ignored.
+  eadreg::PipelineOptions fpfh_options = options;
+  fpfh_options.detector_sigma_power = 2.0f;
+  CHECK_THROWS_WITH(eadreg::Pipeline<>(eadreg::Model::from_weights(eadreg_test::fixture_weights()), fpfh_options).check_options(),
+                    Catch::Contains("learned detector") && Catch::Contains("'fpfh'"));
 }

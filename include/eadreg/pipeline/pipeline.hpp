@@ -166,7 +166,7 @@ struct PipelineOptions {
   std::vector<std::size_t> levels;  ///< superpoints per level, coarse first; empty = the model's
   std::vector<float> descriptor_radii{1.2f};  ///< FPFH radius per level, coarse first; the last repeats (m)
   /// The learned detector's p in w = 1/(σ^p + 1e-5); empty = the model's
-  /// (LearnedDescriptor::detector_sigma_power). FPFH models ignore it.
+  /// (LearnedDescriptor::detector_sigma_power). Refused for FPFH models.
   std::optional<float> detector_sigma_power;
   InputOptions input{};
   GmmStageOptions gmm{};
@@ -197,6 +197,10 @@ template <class T, class = void>
 struct has_point_count : std::false_type {};
 template <class T>
 struct has_point_count<T, std::void_t<decltype(std::size_t{std::declval<const T&>().point_count})>> : std::true_type {};
+template <class T, class = void>
+struct has_detector_sigma_power : std::false_type {};
+template <class T>
+struct has_detector_sigma_power<T, std::void_t<decltype(std::declval<T&>().detector_sigma_power = 1.0f)>> : std::true_type {};
 template <class T, class = void>
 struct has_detect_and_describe : std::false_type {};
 template <class T>
@@ -335,7 +339,9 @@ void describe_levels(CloudFeatures& f, const Detector& detector, const Descripto
   if constexpr (detail::has_detect_and_describe<Descriptor>::value) {
     // A learned backbone detects its superpoints from its own σ (features/learned_backbone.hpp).
     Descriptor policy = descriptor;
-    if (options.detector_sigma_power) policy.detector_sigma_power = *options.detector_sigma_power;
+    if constexpr (detail::has_detector_sigma_power<Descriptor>::value) {
+      if (options.detector_sigma_power) policy.detector_sigma_power = *options.detector_sigma_power;
+    }
     DetectedLevels d = policy.detect_and_describe(f.dense, *f.dense_tree, detector.sizes);
     f.levels.resize(d.levels.size());
     for (std::size_t l = 0; l < d.levels.size(); ++l) {
@@ -1095,6 +1101,10 @@ class Pipeline {
     if (options.threads < 1) throw invalid_argument("Pipeline: threads must be >= 1, got " + std::to_string(options.threads));
     if (options.descriptor_radii.empty()) throw invalid_argument("Pipeline: descriptor_radii is empty");
     if (options.detector_sigma_power) {
+      if (!detail::has_detector_sigma_power<Descriptor>::value) {
+        throw invalid_argument(std::string("Pipeline: detector_sigma_power weights a learned detector; the '") +
+                               Descriptor::type_name + "' descriptor has none");
+      }
       LearnedDescriptor::require_valid_sigma_power(*options.detector_sigma_power, "Pipeline: detector_sigma_power");
     }
     for (float radius : options.descriptor_radii) {
