@@ -113,7 +113,8 @@ struct LearnedDescriptor {
   }
   int dimension() const { return static_cast<int>(require_net().dimension()); }
 
-  /// Throws invalid_argument unless 0 < p <= 16 (beyond that σ^p underflows).
+  /// Throws invalid_argument unless 0 < p <= 16 (a larger p only drives
+  /// more σ^p below the 1e-5 floor, where the weights saturate).
   static void require_valid_sigma_power(float p, const std::string& where) {
     if (!(p > 0.0f && p <= 16.0f)) {
       throw invalid_argument(where + ": detector_sigma_power must be in (0, 16], found " + std::to_string(p));
