@@ -28,16 +28,7 @@ dump=(--levels 1024,512,1024 --radius 2.0 --no-ground-mask)
 # Simulated sequences: seeds 31xx for training, 41xx for validation (never reused).
 if [ ! -f "$work/sim.done" ]; then
   rm -rf "$work/sim_train" "$work/sim_val"
-  "$sim" --seed 3101 --style suburban --sensor hdl64e --frames 60 --out "$work/sim_train" --sequence 00 --quiet
-  "$sim" --seed 3102 --style urban --sensor hdl64e --frames 60 --out "$work/sim_train" --sequence 01 --quiet
-  "$sim" --seed 3103 --style rural --sensor hdl64e --frames 60 --out "$work/sim_train" --sequence 02 --quiet
-  "$sim" --seed 3104 --style suburban --sensor vlp32c --frames 60 --out "$work/sim_train" --sequence 03 --quiet
-  "$sim" --seed 3105 --style rural --sensor vlp16 --frames 60 --out "$work/sim_train" --sequence 04 --quiet
-  "$sim" --seed 3106 --style parking --sensor os1_128 --frames 60 --out "$work/sim_train" --sequence 05 --quiet
-  "$sim" --seed 3107 --style urban --sensor vlp16 --frames 60 --out "$work/sim_train" --sequence 06 --quiet
-  "$sim" --seed 3108 --style suburban --sensor os1_128 --frames 60 --out "$work/sim_train" --sequence 07 --quiet
-  "$sim" --seed 3109 --style parking --sensor hdl64e --frames 60 --out "$work/sim_train" --sequence 08 --quiet
-  "$sim" --seed 3110 --style urban --sensor vlp32c --frames 60 --out "$work/sim_train" --sequence 09 --quiet
+  bash training/simulate_training.sh "$sim" "$work/sim_train" 60
   "$sim" --seed 4101 --style suburban --sensor hdl64e --frames 40 --out "$work/sim_val" --sequence 00 --quiet
   "$sim" --seed 4102 --style urban --sensor os1_128 --frames 40 --out "$work/sim_val" --sequence 01 --quiet
   touch "$work/sim.done"

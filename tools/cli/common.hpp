@@ -85,6 +85,11 @@ void check_pipeline_options(const P& pipeline) {
   }
 }
 
+/// --detector-sigma-power: p of the learned detector's w = 1/(σ^p + 1e-5).
+inline float detector_sigma_power_option(const Args& args) {
+  return static_cast<float>(args.real("detector-sigma-power", 1.0, 0.01, 16.0));
+}
+
 /// FPFH radii beyond this (m) take seconds to minutes per scan; a warning says so.
 constexpr double kSlowRadiusM = 5.0;
 
@@ -144,7 +149,7 @@ inline PipelineOptions pipeline_options(const Args& args, const std::string& def
   o.seed = static_cast<std::uint64_t>(args.integer("seed", 0, 0, (1LL << 62)));
   if (args.has("levels")) o.levels = parse_levels(args.get("levels", ""));
   if (args.has("radius")) o.descriptor_radii = {radius_option(args)};
-  if (args.has("detector-sigma-power")) o.detector_sigma_power = static_cast<float>(args.real("detector-sigma-power", 1.0, 0.01, 16.0));
+  if (args.has("detector-sigma-power")) o.detector_sigma_power = detector_sigma_power_option(args);
   o.fine.enabled = !args.flag("only-coarse");
   o.gmm.enabled = !args.flag("no-gmm");
   if (args.flag("no-ground-mask")) o.gmm.mask_ground = false;

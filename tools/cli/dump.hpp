@@ -124,9 +124,7 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
                         weights.get_string("descriptor_type", "fpfh") + "'); FPFH dumps need no weights");
     }
     learned.bind(weights);
-    if (args.has("detector-sigma-power")) {
-      learned.detector_sigma_power = static_cast<float>(args.real("detector-sigma-power", 1.0, 0.01, 16.0));
-    }
+    if (args.has("detector-sigma-power")) learned.detector_sigma_power = detector_sigma_power_option(args);
   } else if (args.has("detector-sigma-power")) {
     throw usage_error("--detector-sigma-power weights the learned detector; it needs --weights");
   }

@@ -24,13 +24,7 @@ cli=build/lead/tools/cli/eadreg
 python=/usr/bin/python3
 
 if [ ! -f "$w/sim.done" ]; then
-  i=0
-  for spec in "3101 suburban hdl64e" "3102 urban hdl64e" "3103 rural hdl64e" "3104 suburban vlp32c" "3105 rural vlp16" \
-    "3106 parking os1_128" "3107 urban vlp16" "3108 suburban os1_128" "3109 parking hdl64e" "3110 urban vlp32c"; do
-    set -- $spec
-    "$sim" --seed $1 --style $2 --sensor $3 --frames 60 --out "$w/sim_train" --sequence $(printf %02d $i) --quiet
-    i=$((i + 1))
-  done
+  bash training/simulate_training.sh "$sim" "$w/sim_train" 60
   "$sim" --seed 4101 --style suburban --sensor hdl64e --frames 40 --out "$w/sim_val" --sequence 00 --quiet
   "$python" training/kitti_pairs.py "$kitti" --refined "$kitti/pairs/00_train.txt" --out "$w/kitti_train_pairs.txt"
   awk '$1 < 46' "$w/kitti_train_pairs.txt" > "$w/kitti_src46.txt"

@@ -13,13 +13,7 @@ kitti="${KITTI_ROOT:-$root/../shared/data/kitti00}"
 cd "$root"
 sim=build/lead/tools/sim/eadreg-sim
 cli=build/lead/tools/cli/eadreg
-i=0
-for spec in "3101 suburban hdl64e" "3102 urban hdl64e" "3103 rural hdl64e" "3104 suburban vlp32c" "3105 rural vlp16" \
-  "3106 parking os1_128" "3107 urban vlp16" "3108 suburban os1_128" "3109 parking hdl64e" "3110 urban vlp32c"; do
-  set -- $spec
-  "$sim" --seed $1 --style $2 --sensor $3 --frames 40 --out "$w/sim_train" --sequence $(printf %02d $i) --quiet
-  i=$((i + 1))
-done
+bash training/simulate_training.sh "$sim" "$w/sim_train" 40
 "$sim" --seed 4101 --style suburban --sensor hdl64e --frames 40 --out "$w/sim_val" --sequence 00 --quiet
 "$sim" --seed 4102 --style urban --sensor os1_128 --frames 40 --out "$w/sim_val" --sequence 01 --quiet
 learned=(--levels 1024,512,1024 --weights models/eadreg.eadw --no-ground-mask)
