@@ -1006,3 +1006,58 @@ TEST_CASE("robustness: a refinement still moving when its iterations run out goe
   CHECK_FALSE(stopped.dense_converged);
   CHECK(rte(stopped.T_target_source, truth) > 0.3);
 }
+
+namespace {
+
+/// The cloud mirrored about the horizontal plane z = height: z -> 2 height - z.
+Points3f mirrored_about(Points3f cloud, float height) {
+  cloud.row(2) = (2.0f * height - cloud.row(2).array()).matrix();
+  return cloud;
+}
+
+}  // namespace
+
+TEST_CASE("robustness: a scan mirrored about a horizontal plane is never ok", "[robustness][mirror]") {
+  // z -> -z (about the sensor) and z -> -z - 3.46 (about the ground, so that
+  // the ground lines up) of a simulated HDL-64E scan, against itself and
+  // against the scan 5 frames on, with every preset. The walls and facades
+  // stay vertical and in place, so without the mirror check the default
+  // preset reports such pairs `ok` near the identity.
+  const auto& pair = suburban_pair();
+  const float ground = -1.73f;  // the simulated HDL-64E's mount height below the sensor
+  for (const float plane : {0.0f, ground}) {
+    const Points3f source = mirrored_about(pair.source.xyz, plane);
+    for (const Points3f* target : {&pair.source.xyz, &pair.target.xyz}) {
+      for (const char* preset : {"kitti", "odometry", "paper"}) {
+        eadreg::AlignOptions options;
+        options.model = shipped_model();
+        options.pipeline = std::string(preset) == "kitti"      ? eadreg::presets::kitti()
+                           : std::string(preset) == "odometry" ? eadreg::presets::odometry()
+                                                               : eadreg::presets::paper();
+        const RegistrationResult r = eadreg::align(source, *target, options);
+        INFO("mirrored about z = " << plane << ", target " << (target == &pair.source.xyz ? "itself" : "5 frames on")
+                                   << ", preset " << preset << ": " << eadreg::to_string(r.status) << ": " << r.message);
+        CHECK(r.status != Status::ok);
+        if (std::string(preset) == "paper") continue;
+        options.pipeline.dense.check.mirror.enabled = false;
+        const RegistrationResult unchecked = eadreg::align(source, *target, options);
+        INFO("without the mirror check: " << eadreg::to_string(unchecked.status) << ": " << unchecked.message);
+        if (r.status == Status::low_confidence && r.message.find("mirrored") != std::string::npos) {
+          CHECK(r.mirror_gain > options.pipeline.dense.check.mirror.max_mirror_gain);
+          CHECK(unchecked.status == Status::ok);  // the mirror check is what caught it
+        }
+      }
+    }
+  }
+  // The pair itself, unmirrored, stays ok with the shipped model.
+  eadreg::AlignOptions options;
+  options.model = shipped_model();
+  const RegistrationResult right = eadreg::align(pair.source.xyz, pair.target.xyz, options);
+  INFO(eadreg::to_string(right.status) << ": " << right.message << "; mirror gain " << right.mirror_gain);
+  CHECK(right.status == Status::ok);
+  CHECK(right.mirror_gain < 0.0);
+  for (const double bad : {-0.1, 1.0, std::numeric_limits<double>::quiet_NaN()}) {
+    options.pipeline.dense.check.mirror.max_mirror_gain = bad;
+    CHECK_THROWS_AS(eadreg::align(pair.source.xyz, pair.target.xyz, options), eadreg::invalid_argument);
+  }
+}

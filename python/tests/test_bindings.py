@@ -220,6 +220,7 @@ def test_api(args):
     assert r.total_ms >= sum(r.stage_times.values()) * 0.99
     assert 0 < r.inlier_ratio <= 1 and 0 < r.structure_ratio <= 1 and 0 < r.weak_direction_support <= 1
     assert 0 < r.target_structure_share <= 1
+    assert -1 <= r.mirror_gain < 0  # a right answer's mirror image is worse supported
     assert r.scale == 1.0, r.scale  # an outdoor pair runs at its own size
     assert 0 < r.coarse_confidence <= 1 and r.source_points > 0 and r.target_kept > 0
 

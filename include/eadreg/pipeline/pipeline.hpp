@@ -1033,12 +1033,14 @@ class Pipeline {
     r.target_structure_share = icp.target_structure_share;
     r.weak_direction_support = check.weak_direction_support;
     r.symmetry_margin = check.symmetry_margin;
+    r.mirror_gain = check.mirror_gain;
     r.message = check.message;
     switch (check.verdict) {
       case DenseVerdict::ok: r.status = Status::ok; break;
       case DenseVerdict::unconstrained: r.status = Status::degenerate; break;
       case DenseVerdict::low_support: r.status = Status::low_confidence; break;
       case DenseVerdict::ambiguous: r.status = Status::ambiguous; break;
+      case DenseVerdict::mirrored: r.status = Status::low_confidence; break;
     }
   }
 

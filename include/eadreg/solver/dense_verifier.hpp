@@ -4,7 +4,7 @@
 // direction a cloud's normals barely see, held by the scene), the refined source
 // must lie on target surfaces, off the ground and along the scene's least
 // constrained direction, and it must be better supported than its symmetric
-// alternatives. Not part of the paper; what each threshold separates, as
+// alternatives and than its mirror image. Not part of the paper; what each threshold separates, as
 // measured: docs/result.md.
 #include <algorithm>
 #include <optional>
@@ -14,6 +14,7 @@
 #include "eadreg/core/error.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/search/kdtree.hpp"
+#include "eadreg/solver/mirror_check.hpp"
 #include "eadreg/solver/point_to_plane_icp.hpp"
 #include "eadreg/solver/support.hpp"
 #include "eadreg/solver/symmetry_check.hpp"
@@ -33,7 +34,8 @@ struct DenseVerifierOptions {
   /// Directions of clouds with weak normals (CloudDegeneracy::weak_normals)
   /// must hold the answer; disabled, the pipeline reports their answers `degenerate`.
   WeakAxisCheckOptions weak_axis{};
-  SymmetryCheckOptions symmetry{};  ///< last: better supported than its 90/180-degree turns
+  SymmetryCheckOptions symmetry{};  ///< better supported than its 90/180-degree turns
+  MirrorCheckOptions mirror{};      ///< last: better supported than its mirror image (scored as `symmetry` scores)
 };
 
 /// Which check failed, in the order they run.
@@ -42,12 +44,14 @@ enum class DenseVerdict {
   unconstrained,  ///< the refinement's information, or the scene along a weak direction, leaves a direction free
   low_support,    ///< too few points on surfaces, off the ground, or along the weak direction
   ambiguous,      ///< a symmetric alternative is about as well supported
+  mirrored,       ///< the source's mirror image is better supported: a reflected cloud
 };
 
 struct DenseCheck {
   DenseVerdict verdict = DenseVerdict::ok;
   double weak_direction_support = 0.0;  ///< always measured
   double symmetry_margin = 0.0;         ///< SymmetryCheckResult::margin; 0 when the symmetry check did not run
+  double mirror_gain = 0.0;             ///< MirrorCheckResult::gain; 0 when the mirror check did not run
   std::string message;                  ///< why not ok
   /// SymmetryCheckResult::better_nearby's pose, when there was one: where the
   /// refinement should start again.
@@ -64,6 +68,7 @@ struct DenseVerifier {
       throw invalid_argument("DenseVerifier: min_structure_of_target_share must be >= 0");
     }
     WeakAxisCheck{options.weak_axis}.validate();
+    MirrorCheck{options.mirror}.validate();
   }
 
   /// The structure ratio an answer must reach on a target with `target_structure_share`.
@@ -104,8 +109,9 @@ struct DenseVerifier {
       c.message = "only " + percent(c.weak_direction_support) +
                   " support along the least constrained horizontal direction (a straight street?)";
     } else {
+      const SymmetryCheck symmetric{options.symmetry};
       const SymmetryCheckResult symmetry =
-          SymmetryCheck{options.symmetry}.check(source_tree.points(), icp.T_target_source, target_tree, target_normals);
+          symmetric.check(source_tree.points(), icp.T_target_source, target_tree, target_normals);
       c.symmetry_margin = symmetry.margin;
       if (symmetry.better_nearby >= 0) {
         c.T_better_nearby = symmetry.alternatives[static_cast<std::size_t>(symmetry.better_nearby)].T_target_source;
@@ -113,6 +119,14 @@ struct DenseVerifier {
       if (!symmetry.ok) {
         c.verdict = DenseVerdict::ambiguous;
         c.message = symmetry.message;
+      } else {
+        const MirrorCheckResult mirror =
+            MirrorCheck{options.mirror}.check(source_tree.points(), icp.T_target_source, target_tree, target_normals, symmetric);
+        c.mirror_gain = mirror.gain;
+        if (!mirror.ok) {
+          c.verdict = DenseVerdict::mirrored;
+          c.message = mirror.message;
+        }
       }
     }
     return c;
