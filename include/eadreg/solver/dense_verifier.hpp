@@ -120,8 +120,10 @@ struct DenseVerifier {
         c.verdict = DenseVerdict::ambiguous;
         c.message = symmetry.message;
       } else {
-        const MirrorCheckResult mirror =
-            MirrorCheck{options.mirror}.check(source_tree.points(), icp.T_target_source, target_tree, target_normals, symmetric);
+        const std::optional<double> answer_support =
+            options.symmetry.enabled ? std::optional<double>(symmetry.answer_support) : std::nullopt;
+        const MirrorCheckResult mirror = MirrorCheck{options.mirror}.check(
+            source_tree.points(), icp.T_target_source, target_tree, target_normals, symmetric, answer_support);
         c.mirror_gain = mirror.gain;
         if (!mirror.ok) {
           c.verdict = DenseVerdict::mirrored;

@@ -19,6 +19,7 @@
 // geometric test can tell the two apart (docs/result.md).
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -68,15 +69,20 @@ struct MirrorCheck {
 
   /// Checks T_target_source (`source`: the dense source cloud in its frame)
   /// against the target's dense tree and its unit normals, one per point.
+  /// `answer_support`: the answer's support() when the caller has it
+  /// (SymmetryCheckResult::answer_support), else it is measured here.
   MirrorCheckResult check(const Points3f& source, const Transform& T_target_source, const KdTree3f& target_tree,
-                          const Points3f& target_normals, const SymmetryCheck& scoring) const {
+                          const Points3f& target_normals, const SymmetryCheck& scoring,
+                          std::optional<double> answer_support = std::nullopt) const {
     validate();
     MirrorCheckResult result;
     if (!options.enabled || source.cols() < 6) return result;
     const SymmetryCheckOptions& so = scoring.options;
     const Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
     const Points3f sample = stride_subset(source, so.max_source_points);
-    result.answer_support = scoring.support(sample, T_target_source, target_tree, target_normals, up, so.max_normal_vertical);
+    result.answer_support = answer_support ? *answer_support
+                                           : scoring.support(sample, T_target_source, target_tree, target_normals, up,
+                                                             so.max_normal_vertical);
 
     Points3f mirrored = transform_points(T_target_source, sample);
     mirrored.row(2) = -mirrored.row(2);
