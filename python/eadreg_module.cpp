@@ -127,8 +127,15 @@ CloudArg cloud_arg(py::handle value, const char* what) {
 }
 
 // ---------------------------------------------------------------- options
+// numpy bools and arrays: refused where a number is expected, as a Python bool
+// is, and an array whatever its size (no silent reading of its first value).
+bool is_bool_or_array(py::handle value) {
+  return PyBool_Check(value.ptr()) || py::isinstance<py::array>(value) ||
+         py::isinstance(value, py::module_::import("numpy").attr("bool_"));
+}
+
 long long integer_option(const std::string& name, py::handle value, long long lo, long long hi) {
-  if (PyBool_Check(value.ptr()) || !PyIndex_Check(value.ptr())) {
+  if (is_bool_or_array(value) || !PyIndex_Check(value.ptr())) {
     throw py::type_error(name + ": expected an integer, found " + type_name(value));
   }
   const py::object index = py::reinterpret_steal<py::object>(PyNumber_Index(value.ptr()));
@@ -143,15 +150,19 @@ long long integer_option(const std::string& name, py::handle value, long long lo
 }
 
 bool is_number(py::handle value) {
-  return !PyBool_Check(value.ptr()) && (PyFloat_Check(value.ptr()) || PyIndex_Check(value.ptr()) ||
-                                        py::isinstance(value, py::module_::import("numpy").attr("floating")));
+  return !is_bool_or_array(value) && (PyFloat_Check(value.ptr()) || PyIndex_Check(value.ptr()) ||
+                                      py::isinstance(value, py::module_::import("numpy").attr("floating")));
 }
 
 double real_option(const std::string& name, py::handle value, double lo, double hi) {
   if (!is_number(value)) {
     throw py::type_error(name + ": expected a number, found " + type_name(value));
   }
-  const double v = py::cast<double>(value);
+  double v = PyFloat_AsDouble(value.ptr());
+  if (v == -1.0 && PyErr_Occurred()) {  // an int beyond double range: OverflowError
+    PyErr_Clear();
+    v = std::numeric_limits<double>::quiet_NaN();
+  }
   if (!(v >= lo && v <= hi)) {  // also rejects NaN
     value_error(name + ": expected a number in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], found " +
                 std::string(py::str(value)));
@@ -165,12 +176,45 @@ bool bool_option(const std::string& name, py::handle value) {
   throw py::type_error(name + ": expected True or False, found " + type_name(value));
 }
 
-std::vector<py::handle> sequence_option(const std::string& name, py::handle value) {
-  if (!PySequence_Check(value.ptr()) || PyUnicode_Check(value.ptr()) || PyBytes_Check(value.ptr())) {
-    throw py::type_error(name + ": expected a list of numbers, found " + type_name(value));
+/// A string option that must be one of `choices`.
+std::string choice_option(const std::string& name, py::handle value, const std::vector<std::string>& choices) {
+  std::string expected;  // 'a', 'b' or 'c'
+  for (std::size_t i = 0; i < choices.size(); ++i) {
+    expected += (i == 0 ? "'" : i + 1 == choices.size() ? " or '" : ", '") + choices[i] + "'";
   }
-  std::vector<py::handle> items;
-  for (py::handle item : py::reinterpret_borrow<py::sequence>(value)) items.push_back(item);
+  if (!PyUnicode_Check(value.ptr())) throw py::type_error(name + ": expected " + expected + ", found " + type_name(value));
+  const std::string choice = py::str(value);
+  for (const std::string& c : choices) {
+    if (choice == c) return choice;
+  }
+  value_error(name + ": expected " + expected + ", found '" + choice + "'");
+}
+
+/// read_points' non_finite, named as the C++ enum.
+eadreg::io::NonFinite non_finite_policy(py::handle value) {
+  const std::string policy = choice_option("non_finite", value, {"reject", "drop", "drop_where_allowed"});
+  if (policy == "drop") return eadreg::io::NonFinite::drop;
+  return policy == "reject" ? eadreg::io::NonFinite::reject : eadreg::io::NonFinite::drop_where_allowed;
+}
+
+/// The items of a list-valued option, from any ordered iterable (list, tuple,
+/// 1-D array, range, generator). Owned: an iterator's items (numpy scalars,
+/// ints outside CPython's small-int cache) are new objects that die with the
+/// iterator's next step.
+std::vector<py::object> sequence_option(const std::string& name, py::handle value) {
+  if (py::isinstance<py::array>(value) && py::reinterpret_borrow<py::array>(value).ndim() != 1) {
+    value_error(name + ": expected a 1-D array, found " + std::to_string(py::reinterpret_borrow<py::array>(value).ndim()) +
+                "-D");
+  }
+  PyObject* p = value.ptr();
+  const bool text = PyUnicode_Check(p) || PyBytes_Check(p) || PyByteArray_Check(p);
+  const bool unordered = PyAnySet_Check(p) || PyDict_Check(p);
+  if (text || unordered || !py::isinstance<py::iterable>(value)) {
+    throw py::type_error(name + ": expected a list of numbers (or a tuple, 1-D array, range, generator), found " +
+                         type_name(value));
+  }
+  std::vector<py::object> items;
+  for (py::handle item : py::iter(value)) items.push_back(py::reinterpret_borrow<py::object>(item));
   return items;
 }
 
@@ -203,7 +247,7 @@ const std::vector<OptionSetter>& option_setters() {
       {"levels",
        [](O& o, py::handle v) {
          std::vector<std::size_t> levels;
-         for (py::handle item : sequence_option("levels", v)) {
+         for (const py::object& item : sequence_option("levels", v)) {
            levels.push_back(static_cast<std::size_t>(integer_option("levels", item, 1, 1000000)));
          }
          if (levels.size() < 2) value_error("levels: need a coarse and at least one fine level, found " + std::to_string(levels.size()));
@@ -216,7 +260,7 @@ const std::vector<OptionSetter>& option_setters() {
          if (is_number(v)) {
            radii.push_back(static_cast<float>(real_option("descriptor_radii", v, 0.05, 100.0)));
          } else {
-           for (py::handle item : sequence_option("descriptor_radii", v)) {
+           for (const py::object& item : sequence_option("descriptor_radii", v)) {
              radii.push_back(static_cast<float>(real_option("descriptor_radii", item, 0.05, 100.0)));
            }
          }
@@ -275,11 +319,7 @@ const std::vector<OptionSetter>& option_setters() {
        [](const O& o) { return py::cast(o.dense.normals.neighbourhood.max_neighbours); }},
       {"icp_normals",
        [](O& o, py::handle v) {
-         if (!PyUnicode_Check(v.ptr())) throw py::type_error("icp_normals: expected 'points' or 'voxels', found " + type_name(v));
-         const std::string method = py::str(v);
-         if (method != "points" && method != "voxels") {
-           value_error("icp_normals: expected 'points' or 'voxels', found '" + method + "'");
-         }
+         const std::string method = choice_option("icp_normals", v, {"points", "voxels"});
          o.dense.normal_method =
              method == "voxels" ? eadreg::RefinementNormals::voxel_moments : eadreg::RefinementNormals::nearest_points;
        },
@@ -338,7 +378,9 @@ eadreg::PipelineOptions preset_options(const std::string& preset) {
   value_error("preset: expected 'kitti' (the default), 'paper' or 'odometry', found '" + preset + "'");
 }
 
-eadreg::PipelineOptions pipeline_options(const std::string& preset, py::handle threads, const py::kwargs& options) {
+/// The preset with `options` applied; `function` names the caller in errors.
+eadreg::PipelineOptions pipeline_options(const char* function, const std::string& preset, py::handle threads,
+                                         const py::kwargs& options) {
   eadreg::PipelineOptions o = preset_options(preset);
   o.threads = static_cast<int>(integer_option("threads", threads, 1, 256));
   for (const auto& [key, value] : options) {
@@ -351,7 +393,10 @@ eadreg::PipelineOptions pipeline_options(const std::string& preset, py::handle t
         break;
       }
     }
-    if (!known) throw py::type_error("align() got an unexpected keyword argument '" + name + "'; options are: " + option_names());
+    if (!known) {
+      throw py::type_error(std::string(function) + "() got an unexpected keyword argument '" + name +
+                           "'; options are: " + option_names());
+    }
   }
   return o;
 }
@@ -489,7 +534,7 @@ PYBIND11_MODULE(eadreg, m) {
         const CloudArg src = cloud_arg(source, "source");
         const CloudArg tgt = cloud_arg(target, "target");
         eadreg::AlignOptions align_options{model ? std::shared_ptr<const eadreg::Model>(std::move(model)) : eadreg::embedded_model(),
-                                           pipeline_options(preset, threads, options)};
+                                           pipeline_options("align", preset, threads, options)};
         // The arrays stay referenced by src/tgt; only C++ reads them meanwhile.
         py::gil_scoped_release release;
         if (src.is_float32) {
@@ -506,30 +551,44 @@ PYBIND11_MODULE(eadreg, m) {
       "further keywords set pipeline options (see eadreg.options()).");
 
   m.def(
-      "options", [](const std::string& preset) { return options_dict(preset_options(preset)); }, py::arg("preset") = "kitti",
-      "The keyword options of align() with their values in a preset.");
+      "options",
+      [](const std::string& preset, py::handle threads, const py::kwargs& options) {
+        return options_dict(pipeline_options("options", preset, threads, options));
+      },
+      py::arg("preset") = "kitti", py::kw_only(), py::arg("threads") = 1,
+      "The keyword options of align() with their values in a preset, after the given ones (checked as align()\n"
+      "checks them) are applied: options('kitti', levels=[512, 512]) is what align(..., levels=[512, 512]) runs with.");
 
   m.def(
       "read_points",
-      [](const std::string& path, py::handle vertical_angle_correction) {
+      [](const std::string& path, py::handle vertical_angle_correction, py::handle non_finite) -> py::object {
         const double degrees = real_option("vertical_angle_correction", vertical_angle_correction, -10.0, 10.0);
+        const eadreg::io::NonFinite policy = non_finite_policy(non_finite);
         auto* xyz = new eadreg::Points3f;
         py::capsule owner(xyz, [](void* p) { delete static_cast<eadreg::Points3f*>(p); });
+        std::size_t dropped = 0;
         {
           py::gil_scoped_release release;
-          *xyz = eadreg::io::read_point_cloud(path).xyz;
+          eadreg::io::Scan scan = eadreg::io::read_point_cloud(path, policy);
+          *xyz = std::move(scan.xyz);
+          dropped = scan.dropped_non_finite;
           if (degrees != 0.0) eadreg::io::correct_vertical_angle(*xyz, degrees);
         }
         // 3 x N column-major floats are N x 3 row-major: returned without a copy.
         const py::ssize_t n = xyz->cols();
-        return py::array_t<float>({n, py::ssize_t{3}},
+        py::array_t<float> points({n, py::ssize_t{3}},
                                   {static_cast<py::ssize_t>(3 * sizeof(float)), static_cast<py::ssize_t>(sizeof(float))},
                                   xyz->data(), owner);
+        if (policy == eadreg::io::NonFinite::reject) return std::move(points);
+        return py::make_tuple(points, dropped);
       },
-      py::arg("path"), py::arg("vertical_angle_correction") = 0.0,
-      "Reads a KITTI .bin, .ply or .pcd file into an N x 3 float32 array (NaN/Inf points are rejected).\n"
+      py::arg("path"), py::arg("vertical_angle_correction") = 0.0, py::kw_only(), py::arg("non_finite") = "reject",
+      "Reads a KITTI .bin, .ply or .pcd file into an N x 3 float32 array.\n"
       "vertical_angle_correction: degrees of elevation added to every point; 0.205 for KITTI's recorded\n"
-      "HDL-64E scans only (their intrinsic calibration error, docs/odometry.md).");
+      "HDL-64E scans only (their intrinsic calibration error, docs/odometry.md).\n"
+      "non_finite (io::NonFinite): 'reject' (the default) raises FormatError for a NaN/Inf point; 'drop' drops\n"
+      "them in any format; 'drop_where_allowed' (the CLI's) only in PCD (organized clouds' NaN padding).\n"
+      "With 'drop' or 'drop_where_allowed' it returns (points, number of points dropped).");
 
   m.def("retain_freed_memory", &eadreg::retain_freed_memory,
         "Keeps freed memory in the process (glibc): registration after registration reuses the work buffers'\n"

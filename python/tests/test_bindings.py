@@ -2,10 +2,11 @@
 
     test_bindings.py GROUP --data DIR --cli EADREG --model FILE.eadw
 
-GROUP is one of matches_cpp, bad_inputs, threads, api. DIR holds the
-simulated HDL-64E sequence written by eadreg-sim (pair 0 -> 10 in
+GROUP is one of matches_cpp, bad_inputs, threads, api, option_reader. DIR
+holds the simulated HDL-64E sequence written by eadreg-sim (pair 0 -> 10 in
 DIR/pairs/00.txt); EADREG is the CLI, whose `register --json` gives the
-C++ answer. Plain asserts: no pytest needed.
+C++ answer. option_reader (also part of bad_inputs) needs none of the three:
+scripts/sanitize.sh runs it under ASan. Plain asserts: no pytest needed.
 """
 import argparse
 import json
@@ -42,6 +43,24 @@ def cli_register(cli, source_path, target_path, model_path, extra=()):
     return json.loads(run.stdout)
 
 
+def write_organized_pcd(path, points, height):
+    """POINTS (N x 3) as a binary organized PCD of HEIGHT rows, padded with NaN points (PCL's missing returns,
+    one after every 7th point and at the end); returns the number of NaN points."""
+    rows = []
+    for i, p in enumerate(points):
+        rows.append(p)
+        if i % 7 == 0:
+            rows.append([np.nan] * 3)
+    while len(rows) % height:
+        rows.append([np.nan, 0.0, np.nan])
+    width = len(rows) // height
+    header = ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH %d\nHEIGHT %d\n"
+              "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS %d\nDATA binary\n" % (width, height, len(rows)))
+    with open(path, "wb") as f:
+        f.write(header.encode() + np.array(rows, "<f4").tobytes())
+    return len(rows) - len(points)
+
+
 def assert_same_as_cli(r, expected, what):
     assert r.status.name == expected["status"], "%s: status %s, C++ %s" % (what, r.status.name, expected["status"])
     T_cpp = np.array(expected["T_target_source"]).reshape(4, 4)
@@ -66,6 +85,89 @@ def expect_raises(exception, call, fragment=""):
     raise AssertionError("expected %s, nothing raised" % exception.__name__)
 
 
+# Too few points to register: align() reads its options, then returns at once.
+TINY = np.random.default_rng(1).uniform(-10, 10, (50, 3))
+
+
+def read_option(name, make_value):
+    """What options() reads for NAME from make_value() (a factory: a generator is read once)."""
+    return eadreg.options("kitti", **{name: make_value()})[name]
+
+
+def align_with_option(name, make_value):
+    r = eadreg.align(TINY, TINY, **{name: make_value()})
+    assert r.status == eadreg.Status.too_few_points, "%s: %s" % (name, r.status)
+
+
+def iterable_forms(values):
+    """VALUES as every iterable the sequence options take, each a factory."""
+    return {"list": lambda: list(values), "tuple": lambda: tuple(values), "numpy": lambda: np.array(values),
+            "generator": lambda: (v for v in values), "numpy scalars": lambda: list(np.array(values))}
+
+
+def check_option_reader():
+    """Sequence options from lists, tuples, 1-D numpy arrays, ranges and generators (whose items, numpy
+    scalars and ints beyond CPython's small-int cache, are new objects); numpy scalars for scalar options;
+    bad values refused with an exception naming the option, by align() and options() alike."""
+    levels = [512, 700]
+    radii = [0.5, 1.25]  # exact in float32
+    sequences = [("levels", form, make, levels) for form, make in iterable_forms(levels).items()]
+    sequences += [("levels", "range", lambda: range(512, 514), [512, 513]),
+                  ("levels", "int32 array", lambda: np.array(levels, np.int32), levels),
+                  ("levels", "uint16 array", lambda: np.array(levels, np.uint16), levels)]
+    sequences += [("descriptor_radii", form, make, radii) for form, make in iterable_forms(radii).items()]
+    sequences += [("descriptor_radii", "range", lambda: range(1, 3), [1.0, 2.0]),
+                  ("descriptor_radii", "float32 array", lambda: np.array(radii, np.float32), radii),
+                  ("descriptor_radii", "int array", lambda: np.array([1, 2]), [1.0, 2.0]),
+                  ("descriptor_radii", "numpy scalar", lambda: np.float32(0.5), [0.5])]
+    for name, form, make, _ in sequences:  # first through align(): the call a user makes
+        align_with_option(name, make)
+    for name, form, make, expected in sequences:
+        got = read_option(name, make)
+        assert got == expected, "%s from a %s: read %r, expected %r" % (name, form, got, expected)
+
+    # Numpy scalars wherever Python ints / floats / bools are taken.
+    for name, value in eadreg.options("kitti").items():
+        if isinstance(value, bool):
+            scalars = [np.bool_(not value)]
+        elif isinstance(value, int):
+            scalars = [np.int64(value), np.int32(value), np.uint16(value)]
+        elif isinstance(value, float):
+            scalars = [np.float64(value), np.float32(value), np.int64(round(value))]  # ints are numbers
+        else:
+            continue  # strings, lists (above), None
+        for scalar in scalars:
+            got = read_option(name, lambda: scalar)
+            assert type(got) is type(value) and math.isclose(got, scalar, rel_tol=1e-6), \
+                "%s=%r read as %r" % (name, scalar, got)
+            align_with_option(name, lambda: scalar)
+    assert read_option("detector_sigma_power", lambda: np.float32(4.0)) == 4.0
+    assert read_option("scale", lambda: np.float64(2.0)) == 2.0
+
+    bad = [("levels", "512,512", TypeError), ("levels", b"512", TypeError), ("levels", 512, TypeError),
+           ("levels", [[512], [512]], TypeError), ("levels", np.array([[512, 512], [512, 512]]), ValueError),
+           ("levels", np.array(512), ValueError), ("levels", np.array([512.0, 600.0]), TypeError),
+           ("levels", [True, 512], TypeError), ("levels", np.array([True, True]), TypeError),
+           ("levels", {512, 600}, TypeError), ("levels", {512: 1, 600: 2}, TypeError),
+           ("levels", lambda: (v for v in []), ValueError), ("levels", [10 ** 30, 512], ValueError),
+           ("levels", np.array([512, 0]), ValueError), ("levels", ["512", "512"], TypeError),
+           ("descriptor_radii", "0.5", TypeError), ("descriptor_radii", [[0.5]], TypeError),
+           ("descriptor_radii", np.array([[0.5, 1.0]]), ValueError), ("descriptor_radii", [float("nan")], ValueError),
+           ("descriptor_radii", np.array([0.5, np.nan]), ValueError), ("descriptor_radii", np.array([np.inf]), ValueError),
+           ("descriptor_radii", lambda: (r for r in [0.5, float("nan")]), ValueError), ("descriptor_radii", [], ValueError),
+           ("descriptor_radii", [10 ** 400], ValueError), ("descriptor_radii", np.float64(np.nan), ValueError),
+           ("descriptor_radii", [True], TypeError), ("descriptor_radii", None, TypeError),
+           ("coarse_k", np.float64(3.0), TypeError), ("coarse_k", np.bool_(True), TypeError),
+           ("coarse_k", np.array([3]), TypeError), ("seed", np.uint64(2 ** 64 - 1), ValueError),
+           ("ground_band_m", np.array([1.0]), TypeError), ("ground_band_m", np.float64(np.nan), ValueError),
+           ("ground_band_m", np.bool_(True), TypeError), ("ground_band_m", 10 ** 400, ValueError),
+           ("use_gmm", np.int64(1), TypeError), ("threads", np.float32(2.0), TypeError)]
+    for name, value, exception in bad:
+        make = value if callable(value) else lambda: value  # a generator's factory: a fresh one per call
+        for call in (read_option, align_with_option):
+            expect_raises(exception, lambda: call(name, make), name)
+
+
 def test_matches_cpp(args):
     source_path, target_path, T_gt = load_pair(args.data)
     source, target = eadreg.read_points(source_path), eadreg.read_points(target_path)
@@ -88,6 +190,17 @@ def test_matches_cpp(args):
     assert reversed_source.strides[0] < 0
     r_reversed = eadreg.align(reversed_source, target, model=model)
     assert np.array_equal(r_reversed.T_target_source, r.T_target_source), "a negative-stride view changed the answer"
+
+    # An organized PCD padded with NaN: the CLI drops the NaN points (io::NonFinite::drop_where_allowed),
+    # read_points does with that policy, and both register what the .bin registers.
+    with tempfile.TemporaryDirectory() as tmp:
+        organized_path = os.path.join(tmp, "organized.pcd")
+        padding = write_organized_pcd(organized_path, source, 64)
+        organized, dropped = eadreg.read_points(organized_path, non_finite="drop_where_allowed")
+        assert dropped == padding and np.array_equal(organized, source), (dropped, padding, organized.shape)
+        expected = cli_register(args.cli, organized_path, target_path, args.model)
+        assert expected["source_dropped_non_finite"] == padding, expected["source_dropped_non_finite"]
+        assert_same_as_cli(eadreg.align(organized, target, model=model), expected, "organized PCD")
 
     # Keyword options reach the pipeline as the CLI's flags do.
     r_paper = eadreg.align(source, target, model=model, preset="paper", seed=3, gmm_components=6)
@@ -130,6 +243,7 @@ def test_bad_inputs(args):
     expect_raises(ValueError, lambda: align(good, levels=[256]), "levels")
     expect_raises(ValueError, lambda: align(good, descriptor_radii=[float("nan")]), "descriptor_radii")
     expect_raises(TypeError, lambda: eadreg.align(good, good, model="model.eadw"))
+    check_option_reader()
 
     # Files: FileError (an OSError) when unreadable, FormatError (a ValueError) when malformed.
     with tempfile.TemporaryDirectory() as tmp:
@@ -191,6 +305,35 @@ def test_threads(args):
     assert len(middle) >= 10, "the main thread ran %d times during the middle of align(): is the GIL held?" % len(middle)
 
 
+def check_read_points_non_finite(raw):
+    """read_points' non_finite: NaN padding of an organized PCD rejected by default, dropped and counted on
+    request; NaN in a .bin dropped by 'drop' only; the count returned only where points may be dropped."""
+    with tempfile.TemporaryDirectory() as tmp:
+        pcd = os.path.join(tmp, "organized.pcd")
+        finite = raw[:40]
+        padding = write_organized_pcd(pcd, finite, 4)
+        assert padding > 0
+        expect_raises(eadreg.FormatError, lambda: eadreg.read_points(pcd), "NaN")
+        expect_raises(eadreg.FormatError, lambda: eadreg.read_points(pcd, non_finite="reject"), "NaN")
+        for policy in ("drop", "drop_where_allowed"):
+            points, dropped = eadreg.read_points(pcd, non_finite=policy)
+            assert dropped == padding and np.array_equal(points, finite), (policy, dropped, padding)
+            assert points.dtype == np.float32 and points.flags.c_contiguous
+        raised, _ = eadreg.read_points(pcd, 0.205, non_finite="drop")
+        assert raised.shape == finite.shape and not np.array_equal(raised, finite)
+
+        bin_path = os.path.join(tmp, "nan.bin")
+        with_intensity = np.concatenate([finite, np.zeros((len(finite), 1), np.float32)], axis=1)
+        with_intensity[5, 2] = np.nan
+        with_intensity.astype("<f4").tofile(bin_path)
+        points, dropped = eadreg.read_points(bin_path, non_finite="drop")
+        assert dropped == 1 and np.array_equal(points, np.delete(finite, 5, axis=0))
+        expect_raises(eadreg.FormatError, lambda: eadreg.read_points(bin_path, non_finite="drop_where_allowed"), "NaN")
+        expect_raises(ValueError, lambda: eadreg.read_points(pcd, non_finite="skip"), "non_finite")
+        expect_raises(TypeError, lambda: eadreg.read_points(pcd, non_finite=None), "non_finite")
+        expect_raises(TypeError, lambda: eadreg.read_points(pcd, 0.0, "drop"))  # keyword-only
+
+
 def test_api(args):
     source_path, target_path, T_gt = load_pair(args.data)
     source = eadreg.read_points(source_path)
@@ -203,6 +346,7 @@ def test_api(args):
     elevation = lambda p: np.arctan2(p[far, 2], np.hypot(p[far, 0], p[far, 1]))
     assert np.allclose(np.degrees(elevation(raised) - elevation(raw)), 0.205, atol=1e-3), "vertical_angle_correction"
     expect_raises(ValueError, lambda: eadreg.read_points(source_path, vertical_angle_correction=30.0), "vertical_angle_correction")
+    check_read_points_non_finite(raw)
 
     model = eadreg.embedded_model()
     assert len(model.levels) >= 2 and model.descriptor_type == "learned" and model.coarse_k > 0
@@ -266,13 +410,16 @@ def test_api(args):
 
 
 def main():
-    tests = {"matches_cpp": test_matches_cpp, "bad_inputs": test_bad_inputs, "threads": test_threads, "api": test_api}
+    tests = {"matches_cpp": test_matches_cpp, "bad_inputs": test_bad_inputs, "threads": test_threads, "api": test_api,
+             "option_reader": lambda args: check_option_reader()}
     parser = argparse.ArgumentParser()
     parser.add_argument("group", choices=sorted(tests))
-    parser.add_argument("--data", required=True)
-    parser.add_argument("--cli", required=True)
-    parser.add_argument("--model", required=True)
+    parser.add_argument("--data")
+    parser.add_argument("--cli")
+    parser.add_argument("--model")
     args = parser.parse_args()
+    if args.group != "option_reader" and not (args.data and args.cli and args.model):
+        parser.error("%s needs --data, --cli and --model" % args.group)
     start = time.perf_counter()
     tests[args.group](args)
     print("python_%s: passed in %.1f s" % (args.group, time.perf_counter() - start))
