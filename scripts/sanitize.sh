@@ -6,7 +6,9 @@
 #   python  the Python module built the same way into build/asan/python,
 #         running test_bindings.py option_reader (the keyword options read
 #         from lists, tuples, numpy arrays, ranges, generators; no
-#         registration) under /usr/bin/python3 with libasan preloaded;
+#         registration) under /usr/bin/python3 with libasan preloaded (the
+#         module, one translation unit, builds in about 3 CPU minutes; the
+#         run takes 2 s);
 #   tsan  test_robustness.cpp's [concurrency] tests built with
 #         -fsanitize=thread into build/tsan and run;
 #   fuzz  scripts/fuzz.sh: every libFuzzer target for EADREG_FUZZ_SECONDS

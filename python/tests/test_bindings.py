@@ -200,7 +200,9 @@ def test_matches_cpp(args):
         assert dropped == padding and np.array_equal(organized, source), (dropped, padding, organized.shape)
         expected = cli_register(args.cli, organized_path, target_path, args.model)
         assert expected["source_dropped_non_finite"] == padding, expected["source_dropped_non_finite"]
-        assert_same_as_cli(eadreg.align(organized, target, model=model), expected, "organized PCD")
+        r_organized = eadreg.align(organized, target, model=model)
+        assert_same_as_cli(r_organized, expected, "organized PCD")
+        assert np.array_equal(r_organized.T_target_source, r.T_target_source), "the PCD registered unlike the .bin"
 
     # Keyword options reach the pipeline as the CLI's flags do.
     r_paper = eadreg.align(source, target, model=model, preset="paper", seed=3, gmm_components=6)
