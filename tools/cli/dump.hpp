@@ -5,8 +5,6 @@
 // of the coarse level, and the ground truth.
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
-#include <fstream>
 #include <random>
 #include <sstream>
 #include <string>
@@ -19,6 +17,7 @@
 #include "args.hpp"
 #include "common.hpp"
 #include "npy.hpp"
+#include "output_file.hpp"
 #include "progress.hpp"
 
 namespace eadreg::cli {
@@ -68,7 +67,7 @@ inline bool write_dense_pair(const std::string& dir, const Points3f& source, con
       return false;
     }
   }
-  std::filesystem::create_directories(dir);
+  create_output_directories(dir);
   for (int c = 0; c < 2; ++c) {
     const std::string side = c == 0 ? "src" : "tgt";
     // The pipeline's dense cloud: the subset in its tree's leaf order.
@@ -80,7 +79,8 @@ inline bool write_dense_pair(const std::string& dir, const Points3f& source, con
     write_indices(dir + "/" + side + "_local.npy", g.local);
     write_indices(dir + "/" + side + "_context.npy", g.context);
   }
-  std::ofstream(dir + "/dense.txt") << "candidates " << candidates << "\nlocal_k " << local_k << "\ncontext_k " << context_k << "\n";
+  write_output_file(dir + "/dense.txt", "candidates " + std::to_string(candidates) + "\nlocal_k " + std::to_string(local_k) +
+                                            "\ncontext_k " + std::to_string(context_k) + "\n");
   const Eigen::Matrix<double, 4, 4, Eigen::RowMajor> T_row = T_gt;
   write_npy(dir + "/T_target_source.npy", "<f8", {4, 4}, T_row.data(), sizeof(double) * 16);
   return true;
@@ -145,7 +145,7 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
   BgmmFilter<BhattacharyyaDistance> shape_filter;
   shape_filter.fitter = filter.fitter;
 
-  std::filesystem::create_directories(out);
+  create_output_directories(out);
   Progress progress(jobs.size() * static_cast<std::size_t>(copies));
   std::mt19937_64 rng(seed);
   std::size_t written = 0, skipped = 0;
@@ -194,7 +194,7 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
         drop_ground(s, kept.source_mask);
         drop_ground(t, kept.target_mask);
       }
-      std::filesystem::create_directories(dir);
+      create_output_directories(dir);
       std::string level_list;
       for (std::size_t l = 0; l < levels.size(); ++l) {
         const std::string level = "l" + std::to_string(l);
@@ -202,7 +202,7 @@ inline int cmd_dump(const std::vector<std::string>& argv) {
         write_level(dir, "src", level, s.levels[l]);
         write_level(dir, "tgt", level, t.levels[l]);
       }
-      io::detail::write_file_bytes(dir + "/levels.txt", level_list);
+      write_output_file(dir + "/levels.txt", level_list);
       write_mask(dir + "/src_l0_keep.npy", kept.source_mask);
       write_mask(dir + "/tgt_l0_keep.npy", kept.target_mask);
       const Eigen::Matrix<double, 4, 4, Eigen::RowMajor> T_row = T_gt;

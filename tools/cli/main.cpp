@@ -2,7 +2,6 @@
 // Exit codes: 0 success, 1 runtime failure (bad file, failed registration in
 // `register`), 2 bad command line.
 #include <algorithm>
-#include <cerrno>
 #include <chrono>
 #include <csignal>
 #include <limits>
@@ -28,6 +27,7 @@
 namespace {
 
 using eadreg::cli::Args;
+using eadreg::cli::finish_stdout;
 using eadreg::cli::usage_error;
 
 const char* kRegisterUsage =
@@ -48,7 +48,7 @@ const char* kViewUsage =
     "              [--correct-within M] [pipeline options]   (T files: 12 or 16 numbers, row-major)\n";
 const char* kOdometryUsage =
     "  eadreg odometry (--kitti ROOT --seq SS | --scans DIR) --out POSES.txt [--prior none|constant-velocity]\n"
-    "              [--first N] [--last M] [--skip K] [--replace FRAME:SCAN] [--max-gap N] [--deskew] [--json OUT]\n"
+    "              [--first N] [--last M (default: the last scan file)] [--skip K] [--replace FRAME:SCAN] [--max-gap N] [--deskew] [--json OUT]\n"
     "              [--weights F] [pipeline options]   (docs/odometry.md)\n";
 const char* kPipelineUsage =
     "pipeline options: --preset kitti|paper|odometry (odometry: its default) --K n --fine-K n --steps S --clusters J --levels 1024,1024\n"
@@ -113,16 +113,6 @@ void write_result_json(eadreg::cli::JsonWriter& j, const eadreg::RegistrationRes
   j.key("stage_ms").begin_object();
   for (const auto& s : r.stage_times) j.field(s.stage, s.ms);
   j.end_object().end_object();
-}
-
-/// Throws io_error with the OS's reason when standard output could not be
-/// written (a full disk, /dev/full, a closed pipe): output is never lost silently.
-void finish_stdout() {
-  errno = 0;
-  const bool flushed = std::fflush(stdout) == 0;
-  if (!flushed || std::ferror(stdout)) {
-    throw eadreg::io_error("cannot write to standard output: " + eadreg::io::detail::os_reason());
-  }
 }
 
 /// "N non-finite points dropped" lines for scans that had any (PCD padding).
@@ -300,6 +290,7 @@ int main(int argc, char** argv) {
   // A file-size limit then fails the write (EFBIG, reported) instead of
   // killing the process with a truncated output.
   std::signal(SIGXFSZ, SIG_IGN);
+  eadreg::cli::hold_closed_standard_streams();
   eadreg::retain_freed_memory();
   std::vector<std::string> rest(argv + std::min(argc, 2), argv + argc);
   const std::string command = argc > 1 ? argv[1] : "";

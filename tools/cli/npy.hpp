@@ -2,14 +2,12 @@
 // Writes NumPy .npy files (format 1.0) for `eadreg dump`. Eigen's column-major
 // D x N matrix has the bytes of a C-order (N, D) array, so a cloud is written
 // as shape (N, 3) without copying.
-#include <cerrno>
 #include <cstdint>
-#include <fstream>
 #include <string>
+#include <type_traits>
 #include <vector>
 
-#include "eadreg/core/error.hpp"
-#include "eadreg/io/parse_util.hpp"
+#include "output_file.hpp"
 
 namespace eadreg::cli {
 
@@ -22,20 +20,14 @@ inline void write_npy(const std::string& path, const char* descr, const std::vec
   const std::size_t unpadded = 10 + dict.size() + 1;
   dict.append((64 - unpadded % 64) % 64, ' ');
   dict += '\n';
-  errno = 0;
-  std::ofstream out(path, std::ios::binary);
-  if (!out) throw io_error(path + ": cannot open for writing: " + io::detail::os_reason());
   const char magic[8] = {'\x93', 'N', 'U', 'M', 'P', 'Y', 1, 0};
-  out.write(magic, 8);
   const auto length = static_cast<std::uint16_t>(dict.size());
   const char len_le[2] = {static_cast<char>(length & 0xff), static_cast<char>(length >> 8)};
-  out.write(len_le, 2);
-  out.write(dict.data(), static_cast<std::streamsize>(dict.size()));
-  out.write(static_cast<const char*>(data), static_cast<std::streamsize>(bytes));
-  out.flush();
-  if (!out) throw io_error(path + ": write failed: " + io::detail::os_reason());
-  out.close();
-  if (!out) throw io_error(path + ": write failed on close: " + io::detail::os_reason());
+  std::string file(magic, 8);
+  file.append(len_le, 2);
+  file += dict;
+  file.append(static_cast<const char*>(data), bytes);
+  write_output_file(path, file);
 }
 
 /// A float matrix stored column-major (rows x cols) as a C-order (cols, rows) array.

@@ -28,6 +28,7 @@
 
 #include "args.hpp"
 #include "common.hpp"
+#include "output_file.hpp"
 
 namespace eadreg::cli {
 
@@ -214,17 +215,14 @@ class RasterPainter : public Painter {
     }
   }
 
-  /// Writes an 8-bit RGB PNG; io_error when the file cannot be written.
-  void write_png(const std::string& path) const {
-    std::FILE* file = std::fopen(path.c_str(), "wb");
-    if (!file) throw io_error(path + ": cannot open for writing");
+  /// The picture as an 8-bit RGB PNG file's bytes.
+  std::string png() const {
     std::vector<png_const_bytep> rows(static_cast<std::size_t>(height_));
     for (int y = 0; y < height_; ++y) rows[static_cast<std::size_t>(y)] = &rgb_[static_cast<std::size_t>(y * width_ * 3)];
     char message[256] = "unknown libpng error";
-    const bool written = encode(file, rows.data(), message);
-    const bool closed = std::fclose(file) == 0;
-    if (!written) throw io_error(path + ": writing the PNG failed: " + message);
-    if (!closed) throw io_error(path + ": writing the PNG failed (close)");
+    std::string bytes;
+    if (!encode(bytes, rows.data(), message)) throw io_error(std::string("encoding the PNG failed: ") + message);
+    return bytes;
   }
 
  private:
@@ -244,7 +242,10 @@ class RasterPainter : public Painter {
     std::snprintf(message, 256, "%s", text);
     png_longjmp(png, 1);
   }
-  bool encode(std::FILE* file, png_const_bytep* rows, char* message) const {
+  static void append_png_bytes(png_structp png, png_bytep data, png_size_t size) {
+    static_cast<std::string*>(png_get_io_ptr(png))->append(reinterpret_cast<const char*>(data), size);
+  }
+  bool encode(std::string& bytes, png_const_bytep* rows, char* message) const {
     png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, message, on_png_error, nullptr);
     if (!png) return false;
     png_infop info = png_create_info_struct(png);
@@ -256,7 +257,7 @@ class RasterPainter : public Painter {
       png_destroy_write_struct(&png, &info);
       return false;
     }
-    png_init_io(png, file);
+    png_set_write_fn(png, &bytes, append_png_bytes, nullptr);
     png_set_IHDR(png, info, static_cast<png_uint_32>(width_), static_cast<png_uint_32>(height_), 8, PNG_COLOR_TYPE_RGB,
                  PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
     png_write_info(png, info);
@@ -304,7 +305,7 @@ class SvgPainter : public Painter {
             "\" font-family=\"DejaVu Sans Mono, monospace\" font-size=\"" + std::to_string(10 * scale) + "\" fill=\"" +
             hex(colour) + "\">" + escape(s) + "</text>\n";
   }
-  void write(const std::string& path) const { io::detail::write_file_bytes(path, out_ + "</svg>\n"); }
+  std::string document() const { return out_ + "</svg>\n"; }
 
  private:
   static std::string hex(Rgb c) {
@@ -500,6 +501,7 @@ inline int cmd_view(const std::vector<std::string>& argv) {
   const auto correspondence_count = static_cast<Eigen::Index>(args.integer("correspondences", 300, 0, 100000));
   const double correct_within_m = args.real("correct-within", 1.0, 1e-3, 1000.0);
   const PipelineOptions options = pipeline_options(args);  // validated even with --T
+  OutputFile out_file(out);  // before the work, so that a bad path fails at once
   std::optional<ModelPipeline> pipeline;
   if (!args.has("T")) {
     pipeline.emplace(load_model(resolve_model_path(args)), options);
@@ -593,13 +595,14 @@ inline int cmd_view(const std::vector<std::string>& argv) {
   if (extension == ".png") {
     RasterPainter painter(kWidth, kHeight);
     draw_view(painter, scene, kWidth, kHeight);
-    painter.write_png(out);
+    out_file.write_and_close(painter.png());
   } else {
     SvgPainter painter(kWidth, kHeight);
     draw_view(painter, scene, kWidth, kHeight);
-    painter.write(out);
+    out_file.write_and_close(painter.document());
   }
   std::printf("view: wrote %s (%d x %d)\n", out.c_str(), kWidth, kHeight);
+  finish_stdout();
   return 0;
 }
 
