@@ -1,10 +1,12 @@
 #pragma once
 // eadreg odometry: frame-to-frame registration over a sequence (docs/odometry.md).
 // Poses go out in the KITTI format, one line per frame first..last; a frame
-// without a pose (skipped, or not registered) is a line of 12 "nan".
+// without a pose (skipped, missing or unreadable, or not registered) is a
+// line of 12 "nan".
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <memory>
@@ -65,13 +67,89 @@ inline double thread_cpu_ms() {
   return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
 }
 
+/// The largest frame number of a scan file NNNNNN.ext in `dir` (ext one of
+/// `extensions`) at or after `first`: the end of the range without --last.
+/// Frames missing before it are gaps, not the end.
+inline std::optional<std::size_t> last_scan_frame(const std::string& dir, const std::set<std::string>& extensions,
+                                                  std::size_t first) {
+  std::error_code ec;
+  std::filesystem::directory_iterator it(dir, ec);
+  if (ec) throw io_error(dir + ": cannot list the scans: " + ec.message());
+  std::optional<std::size_t> last;
+  for (const auto& entry : it) {
+    const std::string stem = entry.path().stem().string();
+    const bool digits = stem.size() >= 6 && stem.size() <= 9 && stem.find_first_not_of("0123456789") == std::string::npos;
+    if (!digits || (stem.size() > 6 && stem[0] == '0') || !extensions.count(entry.path().extension().string())) continue;
+    const auto frame = static_cast<std::size_t>(std::stoul(stem));
+    if (frame >= first && (!last || frame > *last)) last = frame;
+  }
+  return last;
+}
+
 struct FrameRecord {
   std::size_t id = 0, scan = 0;
   bool skipped = false;
+  std::string missing;  ///< non-empty: the scan could not be read (why); a gap
   double cpu_ms = 0.0;
   double step_rte_m = -1.0, step_rre_deg = -1.0;  ///< of the registration against the ground truth; -1: none
   OdometryStep step;
 };
+
+/// One frame's entry of --json's "frames" (docs/odometry.md).
+inline void write_frame_json(JsonWriter& j, const FrameRecord& rec) {
+  j.begin_object().field("frame", rec.id).field("scan", rec.scan);
+  if (rec.skipped) {
+    j.field("status", "skipped").end_object();
+    return;
+  }
+  if (!rec.missing.empty()) {
+    j.field("status", "missing").field("has_pose", false).field("error", rec.missing).end_object();
+    return;
+  }
+  const OdometryStep& s = rec.step;
+  j.field("has_pose", s.has_pose).field("segment", s.segment).field("segment_start", s.segment_start);
+  j.field("ms", s.ms).field("cpu_ms", rec.cpu_ms);
+  if (rec.step_rte_m >= 0) j.field("step_rte_m", rec.step_rte_m).field("step_rre_deg", rec.step_rre_deg);
+  if (s.registered) {
+    j.field("reference", s.reference).field("status", to_string(s.result.status)).field("message", s.result.message);
+    j.field("path", to_string(s.result.path)).field("guessed", s.guessed).field("deskewed", s.deskewed).field("prior_message", s.result.prior_message);
+    j.field("structure_ratio", s.result.structure_ratio).field("inlier_ratio", s.result.inlier_ratio);
+    // Predicted standard deviation of the translation from the information matrix.
+    const Information6d& info = s.result.information;
+    if (info.allFinite() && info.ldlt().isPositive() && info.determinant() > 0) {
+      j.field("predicted_translation_std_m", std::sqrt(info.inverse().bottomRightCorner<3, 3>().trace()));
+    }
+    j.key("stage_ms").begin_object();
+    for (const auto& st : s.result.stage_times) j.field(st.stage, st.ms);
+    j.end_object();
+  } else {
+    j.field("status", "first");
+  }
+  j.end_object();
+}
+
+/// The KITTI pose file: one line per frame, 12 "nan" where it has no pose.
+template <class CameraPose>
+std::string kitti_pose_lines(const std::vector<FrameRecord>& records, const CameraPose& camera_pose) {
+  std::string text;
+  char buf[64];
+  for (const FrameRecord& rec : records) {
+    const bool has = !rec.skipped && rec.step.has_pose;
+    const Transform P = has ? camera_pose(rec.step.T_world_sensor) : Transform::Identity();
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 4; ++c) {
+        if (has) {
+          std::snprintf(buf, sizeof buf, "%.9e", P(r, c));
+          text += buf;
+        } else {
+          text += "nan";
+        }
+        text += (r == 2 && c == 3) ? '\n' : ' ';
+      }
+    }
+  }
+  return text;
+}
 
 }  // namespace odometry_detail
 
@@ -95,23 +173,15 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
   if (kitti) seq.emplace(args.get("kitti", ""), args.get("seq", "00"));
   const std::string scan_dir = kitti ? "" : args.get("scans", "");
   const auto scan_path = [&](std::size_t frame) { return kitti ? seq->scan_path(frame) : find_scan(scan_dir, frame); };
-  const auto scan_exists = [&](std::size_t frame) {
-    if (kitti) return std::ifstream(seq->scan_path(frame)).good();
-    try {
-      find_scan(scan_dir, frame);
-      return true;
-    } catch (const io_error&) {
-      return false;
-    }
-  };
   const auto first = static_cast<std::size_t>(args.integer("first", 0, 0, 1 << 30));
   std::size_t last = 0;
   if (args.has("last")) {
     last = static_cast<std::size_t>(args.integer("last", 0, 0, 1 << 30));
   } else {
-    if (!scan_exists(first)) throw io_error(scan_path(first) + ": no scan for the first frame");
-    last = first;
-    while (scan_exists(last + 1)) ++last;
+    const std::string dir = kitti ? seq->sequence_dir() + "/velodyne" : scan_dir;
+    const auto found = last_scan_frame(dir, kitti ? std::set<std::string>{".bin"} : std::set<std::string>{".bin", ".ply", ".pcd"}, first);
+    if (!found) throw io_error(dir + ": no scan at or after frame " + std::to_string(first));
+    last = *found;
   }
   if (last <= first) throw usage_error("odometry: --last must be after --first");
   const auto skip = static_cast<std::size_t>(args.integer("skip", 0, 0, 1 << 30));
@@ -137,10 +207,20 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
     rec.scan = swapped == replace.end() ? id : swapped->second;
     rec.skipped = skip > 0 && id != first && (id - first) % skip == 0;
     scan_of[id] = rec.scan;
+    std::optional<io::Scan> scan;
     if (!rec.skipped) {
-      const auto scan = read_scan(scan_path(rec.scan), args, io::NonFinite::reject);
+      try {
+        scan = read_scan(scan_path(rec.scan), args, io::NonFinite::reject);
+      } catch (const error& e) {
+        rec.missing = e.what();
+        std::fprintf(stderr, "eadreg: frame %zu: %s; a gap ('nan' line), the next frame is registered without a prior\n",
+                     id, e.what());
+        rec.step = odometry.add_missing(id);
+      }
+    }
+    if (scan) {
       const double cpu0 = thread_cpu_ms();
-      rec.step = odometry.add(id, scan.xyz);
+      rec.step = odometry.add(id, scan->xyz);
       rec.cpu_ms = thread_cpu_ms() - cpu0;
       if (rec.step.registered && kitti && seq->has_poses() && std::max(rec.scan, scan_of[rec.step.reference]) < seq->num_poses()) {
         const PairMetrics m = evaluate_pair(rec.step.result.T_target_source,
@@ -153,37 +233,23 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
     progress.advance();
   }
   progress.finish();
+  const auto read = [](const FrameRecord& rec) { return !rec.skipped && rec.missing.empty(); };
+  if (std::none_of(records.begin(), records.end(), read)) {
+    throw io_error("odometry: no scan of frames " + std::to_string(first) + ".." + std::to_string(last) + " could be read");
+  }
 
   // Poses: sensor frame, or KITTI's camera frame when there is a calib.txt.
   const Transform Tr = kitti ? seq->T_camera_velodyne() : Transform::Identity();
   const auto camera_pose = [&Tr](const Transform& T_world_sensor) { return Transform(Tr * T_world_sensor * Tr.inverse()); };
-  {
-    std::string text;
-    char buf[64];
-    for (const FrameRecord& rec : records) {
-      const bool has = !rec.skipped && rec.step.has_pose;
-      const Transform P = has ? camera_pose(rec.step.T_world_sensor) : Transform::Identity();
-      for (int r = 0; r < 3; ++r) {
-        for (int c = 0; c < 4; ++c) {
-          if (has) {
-            std::snprintf(buf, sizeof buf, "%.9e", P(r, c));
-            text += buf;
-          } else {
-            text += "nan";
-          }
-          text += (r == 2 && c == 3) ? '\n' : ' ';
-        }
-      }
-    }
-    poses_out.write_and_close(text);
-  }
+  poses_out.write_and_close(kitti_pose_lines(records, camera_pose));
 
   // Summary.
   std::vector<double> ms, cpu_ms;
-  std::vector<std::size_t> global_frames, failed_frames, segment_starts;
+  std::vector<std::size_t> global_frames, failed_frames, missing_frames, segment_starts;
   std::size_t processed = 0, prior_frames = 0;
   for (const FrameRecord& rec : records) {
-    if (rec.skipped) continue;
+    if (!rec.missing.empty()) missing_frames.push_back(rec.id);
+    if (!read(rec)) continue;
     ++processed;
     ms.push_back(rec.step.ms);
     cpu_ms.push_back(rec.cpu_ms);
@@ -201,9 +267,9 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
     for (std::size_t i = 0; i < v.size(); ++i) s += (i ? " " : "") + std::to_string(v[i]);
     return s.empty() ? std::string("-") : s;
   };
-  std::printf("frames %zu..%zu: %zu registered scans (prior %s%s), %zu failed, %zu took the global path\n", first, last,
-              processed, to_string(odometry_options.prior), odometry_options.deskew.enabled ? ", deskewed" : "",
-              failed_frames.size(), global_frames.size());
+  std::printf("frames %zu..%zu: %zu registered scans (prior %s%s), %zu failed, %zu missing, %zu took the global path\n",
+              first, last, processed, to_string(odometry_options.prior), odometry_options.deskew.enabled ? ", deskewed" : "",
+              failed_frames.size(), missing_frames.size(), global_frames.size());
   std::printf("time per frame (describe + register, ms): median %.1f, p95 %.1f, max %.1f\n", percentile(ms, 0.5),
               percentile(ms, 0.95), ms.empty() ? 0.0 : *std::max_element(ms.begin(), ms.end()));
   std::printf("CPU time per frame (this thread, ms): median %.1f, p95 %.1f\n", percentile(cpu_ms, 0.5),
@@ -215,6 +281,10 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
       std::printf("  frame %zu -> %zu: %s: %s\n", rec.id, rec.step.reference, to_string(rec.step.result.status),
                   rec.step.result.message.c_str());
     }
+  }
+  std::printf("missing or unreadable scans (no pose, 'nan' in %s): %s\n", out_path.c_str(), list(missing_frames).c_str());
+  for (const FrameRecord& rec : records) {
+    if (!rec.missing.empty()) std::printf("  frame %zu: %s\n", rec.id, rec.missing.c_str());
   }
   if (!segment_starts.empty()) std::printf("new segments (chain broken) at: %s\n", list(segment_starts).c_str());
 
@@ -255,6 +325,9 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
     j.field("first", first).field("last", last).field("prior", to_string(odometry_options.prior))
         .field("deskew", odometry_options.deskew.enabled);
     j.field("skip", skip).field("processed", processed).field("failed", failed_frames.size());
+    j.field("missing", missing_frames.size()).key("missing_frames").begin_array();
+    for (const std::size_t id : missing_frames) j.value(id);
+    j.end_array();
     j.field("global_path", global_frames.size()).field("prior_path", prior_frames).field("segments", odometry.segments());
     j.field("time_median_ms", percentile(ms, 0.5)).field("time_p95_ms", percentile(ms, 0.95));
     j.field("cpu_median_ms", percentile(cpu_ms, 0.5)).field("cpu_p95_ms", percentile(cpu_ms, 0.95));
@@ -268,37 +341,12 @@ inline int cmd_odometry(const std::vector<std::string>& argv) {
       j.end_object();
     }
     j.key("frames").begin_array();
-    for (const FrameRecord& rec : records) {
-      j.begin_object().field("frame", rec.id).field("scan", rec.scan);
-      if (rec.skipped) {
-        j.field("status", "skipped").end_object();
-        continue;
-      }
-      const OdometryStep& s = rec.step;
-      j.field("has_pose", s.has_pose).field("segment", s.segment).field("segment_start", s.segment_start);
-      j.field("ms", s.ms).field("cpu_ms", rec.cpu_ms);
-      if (rec.step_rte_m >= 0) j.field("step_rte_m", rec.step_rte_m).field("step_rre_deg", rec.step_rre_deg);
-      if (s.registered) {
-        j.field("reference", s.reference).field("status", to_string(s.result.status)).field("message", s.result.message);
-        j.field("path", to_string(s.result.path)).field("guessed", s.guessed).field("deskewed", s.deskewed).field("prior_message", s.result.prior_message);
-        j.field("structure_ratio", s.result.structure_ratio).field("inlier_ratio", s.result.inlier_ratio);
-        // Predicted standard deviation of the translation from the information matrix.
-        const Information6d& info = s.result.information;
-        if (info.allFinite() && info.ldlt().isPositive() && info.determinant() > 0) {
-          j.field("predicted_translation_std_m", std::sqrt(info.inverse().bottomRightCorner<3, 3>().trace()));
-        }
-        j.key("stage_ms").begin_object();
-        for (const auto& st : s.result.stage_times) j.field(st.stage, st.ms);
-        j.end_object();
-      } else {
-        j.field("status", "first");
-      }
-      j.end_object();
-    }
+    for (const FrameRecord& rec : records) write_frame_json(j, rec);
     j.end_array().end_object();
     json_out->write_and_close(j.str() + "\n");
   }
-  return 0;  // failed frames are results, reported above
+  finish_stdout();
+  return 0;  // failed and missing frames are results, reported above
 }
 
 }  // namespace eadreg::cli

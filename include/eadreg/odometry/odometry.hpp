@@ -131,6 +131,19 @@ class Odometry {
     return step_;
   }
 
+  /// A frame without a scan (missing or unreadable): no pose. As after a
+  /// failed registration, the prior is dropped (the next scan is registered
+  /// to the last one with a pose on the global path: the motion across the
+  /// gap is unknown) and the frame counts towards max_gap.
+  const OdometryStep& add_missing(std::size_t id) {
+    step_ = OdometryStep{};
+    step_.id = id;
+    step_.segment = segment_;
+    velocity_.reset();
+    if (reference_) ++gap_;
+    return step_;
+  }
+
   int segments() const { return segment_ + 1; }
 
  private:
