@@ -15,15 +15,34 @@ class usage_error : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// "a,b,,c," -> {"a", "b", "", "c", ""}: every item, the empty ones too,
+/// so that a list option can refuse them.
+inline std::vector<std::string> split_commas(const std::string& text) {
+  std::vector<std::string> items(1);
+  for (char c : text) {
+    if (c == ',') {
+      items.emplace_back();
+    } else {
+      items.back() += c;
+    }
+  }
+  return items;
+}
+
 class Args {
  public:
-  /// `valued` options take a value; `flags` take none. Anything else is an error.
+  /// `valued` options take a value; `flags` take none. Anything else is an
+  /// error, and so is an option given twice (no option is repeatable: the
+  /// second value would silently win).
   Args(const std::vector<std::string>& argv, const std::set<std::string>& valued, const std::set<std::string>& flags) {
     std::string last_flag;
     for (std::size_t i = 0; i < argv.size(); ++i) {
       const std::string& a = argv[i];
       if (a.size() > 2 && a.compare(0, 2, "--") == 0) {
         const std::string name = a.substr(2);
+        if (flags_.count(name) || values_.count(name)) {
+          throw usage_error("option " + a + " is given twice; give each option once");
+        }
         if (flags.count(name)) {
           flags_.insert(name);
           last_flag = name;

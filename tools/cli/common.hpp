@@ -5,7 +5,6 @@
 #include <cstdlib>
 #include <memory>
 #include <set>
-#include <sstream>
 #include <fstream>
 #include <string>
 #include <vector>
@@ -108,9 +107,7 @@ inline float radius_option(const Args& args) {
 /// "256,512,1024" -> {256, 512, 1024}: superpoints per level, coarse first.
 inline std::vector<std::size_t> parse_levels(const std::string& text) {
   std::vector<std::size_t> levels;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
+  for (const std::string& item : split_commas(text)) {
     std::size_t used = 0;
     long long v = 0;
     try {
@@ -118,8 +115,9 @@ inline std::vector<std::size_t> parse_levels(const std::string& text) {
     } catch (const std::exception&) {
       used = 0;
     }
-    if (used != item.size() || v < 1 || v > 1000000) {
-      throw usage_error("--levels: expected counts like 256,512,1024, found '" + text + "'");
+    if (item.empty() || used != item.size() || v < 1 || v > 1000000) {
+      throw usage_error("--levels: expected counts like 256,512,1024, found '" + text + "'" +
+                        (item.empty() ? " (an empty item)" : ""));
     }
     levels.push_back(static_cast<std::size_t>(v));
   }
