@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Tests of the eadreg command-line tool: exit codes and messages for bad
 # command lines (2) and bad or missing files (1), the eval --json schema
-# (docs/eval-json.md), register --json, and the PNG/SVG of `view`.
+# (docs/eval-json.md), register --json, the PNG/SVG of `view`, odometry over a
+# missing frame, and output files replaced only when complete.
 #
 # usage: test_cli.sh EADREG WRITE_FIXTURE_MODEL PYTHON [EADREG_SIM]
 # Scans come from eadreg-sim when given, else from a small Python scene.
@@ -245,6 +246,131 @@ assert p[1]["status"] == "error" and "no scan for frame 77" in p[1]["error"]
 assert p[2]["status"] != "error" and isinstance(p[2]["rte_m"], (int, float)) and "error" not in p[2]
 assert abs(doc["recall"] - doc["succeeded"] / 3) < 1e-12
 EOF
+
+# --- odometry gaps, atomic outputs, standard output, messages ---------------
+# 7: a file in the path of dump --out, the OS's reason for view --out, empty
+# list items, and options given twice are clear errors.
+: >"$work/plain_file"
+expect 1 "$work/plain_file/d: cannot create the directory: $work/plain_file: is not a directory" \
+  dump --pairs "$pairs" --scans "$scans" --out "$work/plain_file/d"
+expect 1 "$work/missing_dir/x.png: cannot open for writing: No such file or directory" \
+  view "$src" "$tgt" --T "$work/gt.txt" --out "$work/missing_dir/x.png"
+expect 2 "--levels: expected counts like 256,512,1024, found '1024,1024,' (an empty item)" register "$src" "$tgt" --levels 1024,1024,
+expect 2 "--levels: expected counts like 256,512,1024, found ',1024,1024' (an empty item)" dump --pairs "$pairs" --scans "$scans" --out "$work/d" --levels ,1024,1024
+expect 2 "option --K is given twice; give each option once" register "$src" "$tgt" --K 8 --K 9
+expect 2 "option --only-coarse is given twice; give each option once" eval --pairs "$pairs" --scans "$scans" --only-coarse --only-coarse
+# 4: outputs are written to a temporary file beside them and renamed when
+# complete: a run that fails or is killed half-way leaves the previous file.
+expect 1 "an output file name is empty" eval --pairs "$pairs" --scans "$scans" --json ""
+echo '{"previous": true}' >"$work/kept.json"
+chmod 640 "$work/kept.json"
+expect 1 "missing_pairs.txt" eval --pairs "$work/missing_pairs.txt" --scans "$scans" --json "$work/kept.json"
+checks=$((checks + 1))
+[ "$(cat "$work/kept.json")" = '{"previous": true}' ] || fail "eval --json: a failed run changed the previous file"
+# kill_after_progress OUTPUT ARGS...: starts eadreg ARGS, kills it (SIGKILL)
+# after its first progress line, then requires OUTPUT unchanged.
+kill_after_progress() {
+  local output=$1 before
+  shift
+  before=$(cat "$output")
+  checks=$((checks + 1))
+  "$eadreg" "$@" >/dev/null 2>"$work/kill.err" &
+  local pid=$! waited=0
+  until grep -qF "pairs/s" "$work/kill.err" 2>/dev/null || [ "$waited" -ge 600 ]; do
+    sleep 0.1
+    waited=$((waited + 1))
+  done
+  kill -KILL "$pid" 2>/dev/null
+  wait "$pid" 2>/dev/null
+  if [ "$waited" -ge 600 ]; then
+    fail "eadreg $*: no progress line in 60 s: $(tail -c 300 "$work/kill.err")"
+  elif [ "$(cat "$output")" != "$before" ]; then
+    fail "eadreg $* killed after its first progress line: $output changed"
+  fi
+}
+# Distinct pairs (a pair list holds each once), several seconds of work.
+for s in 0 1 2 3 4 5 6 7 8 9 10 11; do
+  for t in 0 10 11; do
+    [ "$s" != "$t" ] && [ -f "$scans/$(printf %06d "$s").bin" ] && [ -f "$scans/$(printf %06d "$t").bin" ] &&
+      echo "$s $t $(cat "$work/gt.txt")"
+  done
+done >"$work/many_pairs.txt"
+echo '{"previous": true}' >"$work/kept.json"
+kill_after_progress "$work/kept.json" eval --pairs "$work/many_pairs.txt" --scans "$scans" --json "$work/kept.json"
+rm -f "$work"/.kept.json.*  # what SIGKILL leaves behind
+"$eadreg" eval --pairs "$pairs" --scans "$scans" --limit 1 --only-coarse --json "$work/kept.json" >/dev/null 2>&1
+checks=$((checks + 1))
+"$python" -c 'import json, sys; assert json.load(open(sys.argv[1]))["pairs"] == 1' "$work/kept.json" ||
+  fail "eval --json: the completed run did not replace the previous file"
+[ "$(stat -c %a "$work/kept.json")" = 640 ] || fail "eval --json: the replaced file lost its mode 640"
+if ls -A "$work" | grep -q '^\.'; then fail "temporary files left in $work: $(ls -A "$work" | grep '^\.')"; fi
+if [ -n "$sim" ]; then
+  "$sim" --seed 6 --style suburban --sensor vlp16 --frames 21 --out "$work/odo" --quiet || fail "eadreg-sim (odometry scans)"
+  mkdir -p "$work/gap" "$work/odo_out"
+  cp "$work/odo/sequences/00/velodyne/"*.bin "$work/gap/"
+  rm "$work/gap/000010.bin"
+  # 3: frames 0..20 with frame 10 missing: the range ends at the folder's last
+  # scan, frame 10 is a 'nan' line (line k is frame k), the run goes on.
+  checks=$((checks + 1))
+  "$eadreg" odometry --scans "$work/gap" --out "$work/odo_out/poses.txt" --json "$work/odo_out/odometry.json" \
+    >"$work/gap.out" 2>"$work/gap.err"
+  rc=$?
+  [ "$rc" -eq 0 ] || fail "odometry with frame 10 missing: exit $rc; stderr: $(tail -c 300 "$work/gap.err")"
+  grep -qF "eadreg: frame 10: $work/gap/000010.{bin,ply,pcd}: no scan for frame 10; a gap ('nan' line)" "$work/gap.err" ||
+    fail "odometry: no message on stderr for the missing frame 10"
+  grep -qF "frames 0..20: 20 registered scans (prior constant-velocity), 0 failed, 1 missing" "$work/gap.out" ||
+    fail "odometry: the summary does not count the missing frame: $(head -n 1 "$work/gap.out")"
+  grep -qF "missing or unreadable scans (no pose, 'nan' in $work/odo_out/poses.txt): 10" "$work/gap.out" ||
+    fail "odometry: the summary does not list frame 10 as missing"
+  "$python" - "$work/odo_out/poses.txt" "$work/odo_out/odometry.json" <<'PY' || fail "odometry with frame 10 missing (above)"
+import json, math, sys
+lines = [l.split() for l in open(sys.argv[1])]
+assert len(lines) == 21, f"{len(lines)} pose lines for frames 0..20"
+assert all(len(l) == 12 for l in lines)
+gaps = [k for k, l in enumerate(lines) if all(v == "nan" for v in l)]
+assert gaps == [10], f"nan lines at {gaps}, expected line 10 (frame 10)"
+assert all(math.isfinite(float(v)) for k, l in enumerate(lines) if k != 10 for v in l)
+doc = json.load(open(sys.argv[2]))
+assert (doc["first"], doc["last"], doc["processed"]) == (0, 20, 20), (doc["first"], doc["last"], doc["processed"])
+assert doc["missing"] == 1 and doc["missing_frames"] == [10], (doc["missing"], doc["missing_frames"])
+frames = doc["frames"]
+assert frames[10]["status"] == "missing" and frames[10]["has_pose"] is False and "no scan for frame 10" in frames[10]["error"]
+# After the gap: registered to the last frame with a pose, without a prior.
+assert frames[11]["reference"] == 9 and frames[11]["guessed"] is False and frames[11]["path"] == "global", frames[11]
+PY
+  checks=$((checks + 1))
+  [ "$(ls -A "$work/odo_out" | tr '\n' ' ')" = "odometry.json poses.txt " ] ||
+    fail "odometry: temporary files left beside the outputs: $(ls -A "$work/odo_out")"
+  # 3: an unreadable frame inside --last is a gap too; exit 0.
+  head -c 1000 "$src" >"$work/gap/000010.bin"
+  expect 0 "frame 10: $work/gap/000010.bin: size 1000 bytes is not a multiple of 16" \
+    odometry --scans "$work/gap" --last 20 --out "$work/odo_out/poses.txt"
+  checks=$((checks + 1))
+  [ "$(grep -c nan "$work/odo_out/poses.txt")" -eq 1 ] || fail "odometry --last 20, frame 10 unreadable: not one nan line"
+  # 4: odometry killed half-way leaves --out and --json as they were.
+  echo "previous poses" >"$work/odo_out/poses.txt"
+  kill_after_progress "$work/odo_out/poses.txt" odometry --scans "$work/odo/sequences/00/velodyne" --prior none \
+    --out "$work/odo_out/poses.txt" --json "$work/odo_out/odometry.json"
+  checks=$((checks + 1))
+  "$python" -c 'import json, sys; assert json.load(open(sys.argv[1]))["missing_frames"] == [10]' "$work/odo_out/odometry.json" ||
+    fail "odometry killed half-way: --json changed"
+  # 5: standard output errors are reported as register and eval report them.
+  checks=$((checks + 1))
+  "$eadreg" odometry --scans "$work/gap" --last 3 --out "$work/odo_out/short.txt" >/dev/full 2>"$work/full.err"
+  rc=$?
+  if [ "$rc" -ne 1 ] || ! grep -qF "cannot write to standard output: No space left on device" "$work/full.err"; then
+    fail "odometry >/dev/full: exit $rc; stderr: $(tail -c 300 "$work/full.err")"
+  fi
+  checks=$((checks + 1))
+  "$eadreg" odometry --scans "$work/gap" --last 3 --out "$work/odo_out/short.txt" >&- 2>"$work/closed.err"
+  rc=$?
+  if [ "$rc" -ne 1 ] || ! grep -qF "cannot write to standard output: Bad file descriptor" "$work/closed.err"; then
+    fail "odometry >&-: exit $rc; stderr: $(tail -c 300 "$work/closed.err")"
+  fi
+  # The summary must not land in an output file that took standard output's number.
+  [ "$(awk 'NF == 12' "$work/odo_out/short.txt" | wc -l)" -eq 4 ] && [ "$(wc -l <"$work/odo_out/short.txt")" -eq 4 ] ||
+    fail "odometry >&-: $work/odo_out/short.txt is not 4 pose lines: $(head -c 300 "$work/odo_out/short.txt")"
+fi
 
 # --- eval --json: the documented schema -------------------------------------
 checks=$((checks + 1))
