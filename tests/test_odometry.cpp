@@ -182,6 +182,34 @@ TEST_CASE("odometry over a short simulated sequence, with a kidnapped frame", "[
   CHECK(errors.pair_rte_max_m < 0.1);
 }
 
+TEST_CASE("odometry over a missing frame: no pose, and the next frame registered on the global path", "[odometry]") {
+  eadreg::sim::SimConfig config;
+  config.seed = 11;
+  eadreg::sim::Simulator sim(config);
+  const eadreg::Pipeline<> pipeline(fixture());
+  eadreg::Odometry<> odometry(pipeline);
+  constexpr std::size_t missing = 3;
+  for (std::size_t k = 0; k < 6; ++k) {
+    const eadreg::OdometryStep& s =
+        k == missing ? odometry.add_missing(k) : odometry.add(k, sim.scan(static_cast<int>(k)).xyz);
+    INFO("frame " << k << ": " << eadreg::to_string(s.result.status) << " " << s.result.message);
+    CHECK(s.id == k);
+    CHECK(s.segment == 0);
+    if (k == missing) {
+      CHECK_FALSE(s.has_pose);
+      CHECK_FALSE(s.registered);
+      continue;
+    }
+    REQUIRE(s.has_pose);
+    // The motion across the gap is unknown: no prior for the frame after it.
+    if (k == missing + 1) CHECK(s.result.path == eadreg::RegistrationPath::global);
+    if (k == missing + 2) CHECK(s.result.path == eadreg::RegistrationPath::prior);
+    const eadreg::PairMetrics e = eadreg::evaluate_pair(s.T_world_sensor, sim.T_target_source(static_cast<int>(k), 0));
+    CHECK(e.rte_m < 0.15);
+    CHECK(e.rre_deg < 0.3);
+  }
+}
+
 TEST_CASE("the refinement's targets: an even stride of the target's dense points, normals from all of them", "[odometry]") {
   const auto& pair = frontend_pair();
   eadreg::PipelineOptions options = eadreg::presets::kitti();

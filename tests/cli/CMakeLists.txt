@@ -14,5 +14,5 @@ endif()
 add_test(NAME cli
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.sh $<TARGET_FILE:eadreg_cli>
                  $<TARGET_FILE:write_fixture_model> ${EADREG_PYTHON} ${EADREG_CLI_TEST_SIM})
-# About 10 s on an idle machine; the generous limit is for a loaded one.
+# About 20 s on a loaded 2-core machine; the generous limit is for a busier one.
 set_tests_properties(cli PROPERTIES TIMEOUT 600)

@@ -138,11 +138,11 @@ expect 1 "garbage.ply: number 1: expected a finite number" view "$src" "$tgt" --
 expect 1 "not_rigid.txt: the top-left 3x3 block is not a rotation" view "$src" "$tgt" --gt "$work/not_rigid.txt" --T "$work/gt.txt" --out "$work/v.png"
 expect 1 "cannot open for writing" view "$src" "$tgt" --T "$work/gt.txt" --out "$work/no/such/dir/v.png"
 
-# --- issue 18: robustness, second round ------------------------------------
-# 2: levels checked before any work (was SIGABRT from the OpenMP region).
+# --- files, options and the CLI: rows 1-10 of docs/robustness.md -----------
+# 2: levels checked before any work.
 expect 2 "levels: level 1 (fine) has 16385 superpoints, more than the 16384 points" register "$src" "$tgt" --levels 1024,16385 --threads 2
 expect 2 "levels: level 0 (coarse) has 2 superpoints, fewer than the 8 candidates (K)" register "$src" "$tgt" --levels 2,2
-# 3: a short ASCII row is an error naming its line (was a silent shift).
+# 3: a short ASCII row is an error naming its line.
 printf 'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 5\n6 7 8\n9 10 11\n' \
   >"$work/shifted.ply"
 expect 1 "shifted.ply: line 9: element 'vertex' row 1, property 'z'" register "$work/shifted.ply" "$tgt"
@@ -247,8 +247,8 @@ assert p[2]["status"] != "error" and isinstance(p[2]["rte_m"], (int, float)) and
 assert abs(doc["recall"] - doc["succeeded"] / 3) < 1e-12
 EOF
 
-# --- odometry gaps, atomic outputs, standard output, messages ---------------
-# 7: a file in the path of dump --out, the OS's reason for view --out, empty
+# --- odometry gaps, atomic outputs, standard output, messages: rows 13-17 ---
+# 17: a file in the path of dump --out, the OS's reason for view --out, empty
 # list items, and options given twice are clear errors.
 : >"$work/plain_file"
 expect 1 "$work/plain_file/d: cannot create the directory: $work/plain_file: is not a directory" \
@@ -259,7 +259,7 @@ expect 2 "--levels: expected counts like 256,512,1024, found '1024,1024,' (an em
 expect 2 "--levels: expected counts like 256,512,1024, found ',1024,1024' (an empty item)" dump --pairs "$pairs" --scans "$scans" --out "$work/d" --levels ,1024,1024
 expect 2 "option --K is given twice; give each option once" register "$src" "$tgt" --K 8 --K 9
 expect 2 "option --only-coarse is given twice; give each option once" eval --pairs "$pairs" --scans "$scans" --only-coarse --only-coarse
-# 4: outputs are written to a temporary file beside them and renamed when
+# 14: outputs are written to a temporary file beside them and renamed when
 # complete: a run that fails or is killed half-way leaves the previous file.
 expect 1 "an output file name is empty" eval --pairs "$pairs" --scans "$scans" --json ""
 echo '{"previous": true}' >"$work/kept.json"
@@ -309,7 +309,7 @@ if [ -n "$sim" ]; then
   mkdir -p "$work/gap" "$work/odo_out"
   cp "$work/odo/sequences/00/velodyne/"*.bin "$work/gap/"
   rm "$work/gap/000010.bin"
-  # 3: frames 0..20 with frame 10 missing: the range ends at the folder's last
+  # 13: frames 0..20 with frame 10 missing: the range ends at the folder's last
   # scan, frame 10 is a 'nan' line (line k is frame k), the run goes on.
   checks=$((checks + 1))
   "$eadreg" odometry --scans "$work/gap" --out "$work/odo_out/poses.txt" --json "$work/odo_out/odometry.json" \
@@ -347,14 +347,14 @@ PY
     odometry --scans "$work/gap" --last 20 --out "$work/odo_out/poses.txt"
   checks=$((checks + 1))
   [ "$(grep -c nan "$work/odo_out/poses.txt")" -eq 1 ] || fail "odometry --last 20, frame 10 unreadable: not one nan line"
-  # 4: odometry killed half-way leaves --out and --json as they were.
+  # 14: odometry killed half-way leaves --out and --json as they were.
   echo "previous poses" >"$work/odo_out/poses.txt"
   kill_after_progress "$work/odo_out/poses.txt" odometry --scans "$work/odo/sequences/00/velodyne" --prior none \
     --out "$work/odo_out/poses.txt" --json "$work/odo_out/odometry.json"
   checks=$((checks + 1))
   "$python" -c 'import json, sys; assert json.load(open(sys.argv[1]))["missing_frames"] == [10]' "$work/odo_out/odometry.json" ||
     fail "odometry killed half-way: --json changed"
-  # 5: standard output errors are reported as register and eval report them.
+  # 15: standard output errors are reported as register and eval report them.
   checks=$((checks + 1))
   "$eadreg" odometry --scans "$work/gap" --last 3 --out "$work/odo_out/short.txt" >/dev/full 2>"$work/full.err"
   rc=$?
