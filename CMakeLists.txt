@@ -78,3 +78,30 @@ endif()
 if(EADREG_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
+
+# `cpack -G DEB` in a build configured with CMAKE_INSTALL_PREFIX=/usr
+# (scripts/package.sh): headers, CMake config, the CLI and eadreg-sim, the
+# models and the Python module in one package (docs/install.md).
+if(EADREG_TOP_LEVEL)
+  set(CPACK_PACKAGE_NAME eadreg)
+  set(CPACK_PACKAGE_VENDOR "eadreg")
+  set(CPACK_PACKAGE_CONTACT "eadreg maintainers <eadreg@localhost>")
+  set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "LiDAR point cloud registration: header-only C++17 library, CLI and Python module")
+  set(CPACK_RESOURCE_FILE_LICENSE ${CMAKE_CURRENT_SOURCE_DIR}/LICENSE)
+  set(CPACK_PACKAGING_INSTALL_PREFIX ${CMAKE_INSTALL_PREFIX})
+  set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+  # The libraries the programs link (libpng, libgomp, libc) come from
+  # dpkg-shlibdeps; the headers need Eigen and nanoflann at build time.
+  set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+  set(CPACK_DEBIAN_PACKAGE_DEPENDS "libeigen3-dev (>= 3.3), libnanoflann-dev")
+  if(EADREG_BUILD_PYTHON)
+    # The module is built for one Python minor version (its ABI tag).
+    execute_process(COMMAND ${EADREG_PYTHON} -c
+      "import sys; v = sys.version_info; print(f'python3 (>= {v[0]}.{v[1]}), python3 (<< {v[0]}.{v[1] + 1})')"
+      OUTPUT_VARIABLE EADREG_DEB_PYTHON OUTPUT_STRIP_TRAILING_WHITESPACE)
+    string(APPEND CPACK_DEBIAN_PACKAGE_DEPENDS ", ${EADREG_DEB_PYTHON}")
+  endif()
+  set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "python3-numpy")
+  set(CPACK_DEBIAN_PACKAGE_SECTION science)
+  include(CPack)
+endif()
