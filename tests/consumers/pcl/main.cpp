@@ -2,9 +2,11 @@
 // point type with x, y, z is a cloud eadreg reads, and a simulated KITTI-like
 // HDL-64E pair held in pcl::PointCloud<pcl::PointXYZI> registers through
 // eadreg::align and through eadreg::pcl::Registration within 0.1 m / 0.5°.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <exception>
+#include <limits>
 #include <string>
 #include <tuple>
 #include <typeinfo>
@@ -33,10 +35,13 @@ void check(bool condition, const std::string& what) {
   }
 }
 
-/// The traits read x, y, z of a two-point cloud of PointT, whatever else it holds.
+/// The traits read x, y, z of a two-point cloud of PointT, whatever else it
+/// holds; both entry points compile for PointT.
 template <typename PointT>
 void check_traits(const char* name) {
   static_assert(eadreg::cloud_traits<pcl::PointCloud<PointT>>::is_specialized);
+  [[maybe_unused]] const auto wrapper_align = &eadreg::pcl::Registration<PointT>::align;
+  [[maybe_unused]] const auto one_call = &eadreg::align<pcl::PointCloud<PointT>, pcl::PointCloud<PointT>>;
   pcl::PointCloud<PointT> cloud;
   cloud.resize(2);
   for (int i = 0; i < 2; ++i) {
@@ -103,6 +108,10 @@ void check_bad_inputs(const pcl::PointCloud<pcl::PointXYZI>::ConstPtr& cloud) {
       "empty target");
   check_throws_invalid([&] { eadreg::align(*cloud, pcl::PointCloud<pcl::PointXYZI>(), {eadreg::embedded_model()}); },
                        "align() with an empty target");
+  // A missing return of an organized cloud (NaN) is refused, not registered.
+  pcl::PointCloud<pcl::PointXYZI> with_nan = *cloud;
+  with_nan[7].x = std::numeric_limits<float>::quiet_NaN();
+  check_throws_invalid([&] { eadreg::align(with_nan, *cloud, {eadreg::embedded_model()}); }, "align() with a NaN point");
 }
 
 void register_simulated_pair() {
