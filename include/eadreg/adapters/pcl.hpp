@@ -81,11 +81,6 @@ class Registration {
 
   const std::shared_ptr<const Model>& model() const { return model_; }
   const PipelineOptions& options() const { return options_; }
-  /// Throws invalid_argument for unusable options; the previous ones stay.
-  void setOptions(PipelineOptions options) {
-    pipeline_ = make_pipeline(model_, options);
-    options_ = std::move(options);
-  }
 
  private:
   static ModelPipeline make_pipeline(const std::shared_ptr<const Model>& model, const PipelineOptions& options) {
