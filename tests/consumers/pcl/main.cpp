@@ -95,6 +95,9 @@ void check_bad_inputs(const pcl::PointCloud<pcl::PointXYZI>::ConstPtr& cloud) {
   using Registration = eadreg::pcl::Registration<pcl::PointXYZI>;
   pcl::PointCloud<pcl::PointXYZI> out;
   check_throws_invalid([] { Registration r(nullptr); }, "null model");
+  eadreg::PipelineOptions no_threads = eadreg::presets::kitti();
+  no_threads.threads = 0;
+  check_throws_invalid([&] { Registration r(eadreg::embedded_model(), no_threads); }, "unusable options");
   check_throws_invalid([&] { Registration r; r.align(out); }, "align with no inputs");
   check_throws_invalid([&] { Registration r; r.setInputSource(cloud); r.align(out); }, "align with no target");
   check_throws_invalid([&] { Registration r; r.setInputSource(nullptr); }, "null source");
