@@ -3,7 +3,6 @@
 // HDL-64E pair held in pcl::PointCloud<pcl::PointXYZI> registers through
 // eadreg::align and through eadreg::pcl::Registration within 0.1 m / 0.5°.
 #include <algorithm>
-#include <cmath>
 #include <cstdio>
 #include <exception>
 #include <limits>
