@@ -33,23 +33,40 @@ set(EADREG_PYTHON_INSTALL_DIR ${EADREG_PYTHON_DEFAULT_INSTALL_DIR} CACHE STRING
 # OPTIONAL: an install of the headers alone (scripts/test-consumers.sh installs
 # without building) skips the module instead of failing.
 install(TARGETS eadreg_python LIBRARY DESTINATION ${EADREG_PYTHON_INSTALL_DIR} OPTIONAL)
+# eadreg_dask (pairs on a Dask cluster, docs/dask.md) lies next to the module, in the build tree too.
+configure_file(eadreg_dask.py ${CMAKE_CURRENT_BINARY_DIR}/eadreg_dask.py COPYONLY)
+install(FILES eadreg_dask.py DESTINATION ${EADREG_PYTHON_INSTALL_DIR} OPTIONAL)
 
-# Tests (python/tests/test_bindings.py): a simulated HDL-64E pair from
-# eadreg-sim, the C++ answer from the CLI's `register --json`; both are
-# built only with EADREG_BUILD_EXAMPLES (tools/ is added before python/).
+# Tests (python/tests/test_bindings.py): a simulated HDL-64E pair and a
+# 100-frame VLP-16 sequence from eadreg-sim; the C++ answers from the CLI's
+# `register --json` and `odometry`, and from register_frames_cpp (below); both
+# programs are built only with EADREG_BUILD_EXAMPLES (tools/ is added before python/).
 if(EADREG_BUILD_TESTS AND TARGET eadreg_cli AND TARGET eadreg-sim)
   set(data ${CMAKE_CURRENT_BINARY_DIR}/test_data)
+  set(sequence ${CMAKE_CURRENT_BINARY_DIR}/test_sequence)
   add_test(NAME python_sim_pair
            COMMAND $<TARGET_FILE:eadreg-sim> --seed 5 --style suburban --sensor hdl64e --frames 11 --out ${data} --quiet)
   set_tests_properties(python_sim_pair PROPERTIES FIXTURES_SETUP eadreg_python_data TIMEOUT 120)
-  foreach(group matches_cpp bad_inputs threads api)
+  add_test(NAME python_sim_sequence
+           COMMAND $<TARGET_FILE:eadreg-sim> --seed 3 --style suburban --sensor vlp16 --frames 100 --out ${sequence} --quiet)
+  set_tests_properties(python_sim_sequence PROPERTIES FIXTURES_SETUP eadreg_python_sequence TIMEOUT 300)
+
+  # register_frames with and without a guess in C++, for the frames group.
+  add_executable(eadreg_register_frames_cpp tests/register_frames_cpp.cpp)
+  target_link_libraries(eadreg_register_frames_cpp PRIVATE eadreg::eadreg)
+  target_compile_options(eadreg_register_frames_cpp PRIVATE ${EADREG_WARNINGS} ${EADREG_PROGRAM_FLAGS})
+  target_compile_definitions(eadreg_register_frames_cpp PRIVATE EIGEN_DONT_PARALLELIZE)
+
+  foreach(group matches_cpp bad_inputs threads api frames odometry dask)
     add_test(NAME python_${group}
              COMMAND ${Python_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/tests/test_bindings.py ${group}
-                     --data ${data} --cli $<TARGET_FILE:eadreg_cli> --model ${PROJECT_SOURCE_DIR}/models/eadreg.eadw)
+                     --data ${data} --sequence ${sequence} --cli $<TARGET_FILE:eadreg_cli>
+                     --frames-cpp $<TARGET_FILE:eadreg_register_frames_cpp> --model ${PROJECT_SOURCE_DIR}/models/eadreg.eadw)
     set_tests_properties(python_${group} PROPERTIES
       FIXTURES_REQUIRED eadreg_python_data TIMEOUT 300
       ENVIRONMENT "PYTHONPATH=$<TARGET_FILE_DIR:eadreg_python>")
   endforeach()
+  set_tests_properties(python_odometry python_dask PROPERTIES FIXTURES_REQUIRED "eadreg_python_data;eadreg_python_sequence")
 endif()
 
 # The C++ side of python/tests/time_align.py, built only on request

@@ -1,6 +1,7 @@
 // The `eadreg` Python module: the public one-call API (eadreg::align, Model,
-// RegistrationResult, PipelineOptions), the point cloud readers and the
-// metrics, for N x 3 numpy arrays. API, errors and threads: docs/python.md.
+// RegistrationResult, PipelineOptions), the frontend API (Frame,
+// register_frames, Odometry), the point cloud readers and the metrics, for
+// N x 3 numpy arrays and Open3D clouds. API, errors and threads: docs/python.md.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -10,7 +11,10 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <mutex>
+#include <optional>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -18,7 +22,9 @@
 #include <eadreg/eadreg.hpp>
 #include <eadreg/embedded_model.hpp>
 #include <eadreg/io/kitti_correction.hpp>
+#include <eadreg/io/kitti_dataset.hpp>
 #include <eadreg/io/point_cloud_file.hpp>
+#include <eadreg/odometry/odometry.hpp>
 
 namespace py = pybind11;
 
@@ -97,13 +103,27 @@ struct CloudArg {
   }
 };
 
+/// An open3d.geometry.PointCloud, told by its type's module, so that open3d
+/// is never imported here: only a caller who has one has imported it.
+bool is_open3d_cloud(py::handle value) {
+  const py::handle type = py::type::handle_of(value);
+  const std::string module = py::str(type.attr("__module__"));
+  return module.rfind("open3d", 0) == 0 && std::string(py::str(type.attr("__name__"))) == "PointCloud" &&
+         py::hasattr(value, "points");
+}
+
 CloudArg cloud_arg(py::handle value, const char* what) {
-  if (!py::isinstance<py::array>(value)) {
-    throw py::type_error(std::string(what) + ": expected an N x 3 numpy array, found " + type_name(value));
+  py::object points = py::reinterpret_borrow<py::object>(value);
+  // Its points (a Vector3dVector, float64) are seen through the buffer protocol, without a copy.
+  if (is_open3d_cloud(value)) points = py::module_::import("numpy").attr("asarray")(value.attr("points"));
+  if (!py::isinstance<py::array>(points)) {
+    throw py::type_error(std::string(what) + ": expected an N x 3 numpy array or an open3d.geometry.PointCloud, found " +
+                         type_name(value));
   }
-  auto array = py::reinterpret_borrow<py::array>(value);
-  const bool is_float32 = array.dtype().is(py::dtype::of<float>());
-  if (!is_float32 && !array.dtype().is(py::dtype::of<double>())) {
+  auto array = py::reinterpret_borrow<py::array>(points);
+  // equal, not is: an unpickled array's float32 dtype is another object than numpy's own.
+  const bool is_float32 = array.dtype().equal(py::dtype::of<float>());
+  if (!is_float32 && !array.dtype().equal(py::dtype::of<double>())) {
     throw py::type_error(std::string(what) + ": expected float32 or float64 values, found " +
                          std::string(py::str(array.dtype())) + " (convert with .astype(numpy.float64))");
   }
@@ -438,6 +458,167 @@ std::shared_ptr<eadreg::Model> mutable_model(std::shared_ptr<const eadreg::Model
   return std::const_pointer_cast<eadreg::Model>(std::move(model));
 }
 
+// ---------------------------------------------------------------- frames
+/// A pipeline with what it was built from: the Python Model, the preset, the
+/// threads and the keywords as given, so that a Frame can be described again
+/// from them after unpickling.
+struct PipelineSpec {
+  py::object model;
+  std::string preset;
+  py::object threads;
+  py::dict options;   ///< the keywords as given
+  py::dict resolved;  ///< options_dict() of the resulting PipelineOptions, less threads (no answer depends on them)
+  std::unique_ptr<const eadreg::ModelPipeline> pipeline;
+
+  bool same_settings(const PipelineSpec& other) const {
+    return this == &other || (same_model(model, other.model) && preset == other.preset && resolved.equal(other.resolved));
+  }
+
+  /// One model, or two loaded from the same path (a frame unpickled here and one described here).
+  static bool same_model(py::handle a, py::handle b) {
+    if (a.is(b)) return true;
+    const py::object path_a = a.attr("__dict__").attr("get")("_path"), path_b = b.attr("__dict__").attr("get")("_path");
+    return !path_a.is_none() && path_a.equal(path_b);
+  }
+};
+
+/// The spec for these arguments; the last one made is reused when the settings are the same, so that the
+/// frames of a loop share one pipeline instead of building one each.
+std::shared_ptr<PipelineSpec> make_spec(const char* function, const std::shared_ptr<eadreg::Model>& model,
+                                        const std::string& preset, py::handle threads, const py::kwargs& options) {
+  static std::weak_ptr<PipelineSpec> last;  // guarded by the GIL
+  auto spec = std::make_shared<PipelineSpec>();
+  spec->model = py::cast(model ? model : mutable_model(eadreg::embedded_model()));
+  spec->preset = preset;
+  spec->threads = py::reinterpret_borrow<py::object>(threads);
+  spec->options = py::dict(options);
+  const eadreg::PipelineOptions o = pipeline_options(function, preset, threads, options);
+  spec->resolved = options_dict(o);
+  spec->resolved.attr("pop")("threads");
+  const std::shared_ptr<PipelineSpec> previous = last.lock();
+  if (previous && previous->same_settings(*spec) && previous->threads.equal(spec->threads)) return previous;
+  spec->pipeline = std::make_unique<const eadreg::ModelPipeline>(spec->model.cast<std::shared_ptr<eadreg::Model>>(), o);
+  spec->pipeline->check_options();
+  last = spec;
+  return spec;
+}
+
+/// An eadreg::Frame with its pipeline and a copy of the cloud it was described from (to pickle it).
+struct PyFrame {
+  std::shared_ptr<PipelineSpec> spec;
+  py::object frame_scale;  ///< None: described at the cloud's own scale (input.scale); else at this one
+  py::array cloud;
+  eadreg::Frame frame;
+  std::mutex busy;  ///< held by a registration: it may complete the frame's lazy parts
+};
+
+template <class Scalar>
+eadreg::Frame describe_map(const eadreg::ModelPipeline& pipeline, const CloudArg& cloud, const std::optional<double>& scale) {
+  return scale ? pipeline.describe_frame(cloud.map<Scalar>(), *scale) : pipeline.describe_frame(cloud.map<Scalar>());
+}
+
+std::shared_ptr<PyFrame> describe_py_frame(py::handle cloud, std::shared_ptr<PipelineSpec> spec, py::handle frame_scale) {
+  const CloudArg c = cloud_arg(cloud, "cloud");
+  auto f = std::make_shared<PyFrame>();
+  f->spec = std::move(spec);
+  f->frame_scale = py::reinterpret_borrow<py::object>(frame_scale);
+  std::optional<double> scale;
+  if (!frame_scale.is_none()) scale = real_option("frame_scale", frame_scale, 1e-6, 1e6);
+  f->cloud = py::module_::import("numpy").attr("array")(c.array, py::arg("copy") = true);
+  const eadreg::ModelPipeline& pipeline = *f->spec->pipeline;
+  py::gil_scoped_release release;
+  f->frame = c.is_float32 ? describe_map<float>(pipeline, c, scale) : describe_map<double>(pipeline, c, scale);
+  return f;
+}
+
+/// What a Frame pickles: its cloud and settings; unpickling describes the cloud again (the same frame:
+/// describing is deterministic).
+py::tuple frame_state(const PyFrame& f) {
+  return py::make_tuple(f.cloud, f.spec->model, f.spec->preset, f.spec->threads, f.spec->options, f.frame_scale);
+}
+
+std::shared_ptr<PyFrame> frame_from_state(const py::tuple& state) {
+  if (state.size() != 6) value_error("Frame: the pickled state has " + std::to_string(state.size()) + " items, expected 6");
+  const auto options = py::reinterpret_borrow<py::kwargs>(state[4]);
+  return describe_py_frame(state[0], make_spec("describe_frame", state[1].cast<std::shared_ptr<eadreg::Model>>(),
+                                               state[2].cast<std::string>(), state[3], options),
+                           state[5]);
+}
+
+eadreg::RegistrationResult register_py_frames(PyFrame& source, PyFrame& target, py::handle guess) {
+  if (!source.spec->same_settings(*target.spec)) {
+    value_error("register_frames: the frames were described with different models, presets or options");
+  }
+  std::optional<eadreg::Transform> T;
+  if (!guess.is_none()) T = transform_arg(guess, "guess");
+  const eadreg::ModelPipeline& pipeline = *source.spec->pipeline;
+  py::gil_scoped_release release;
+  std::unique_lock<std::mutex> source_lock(source.busy, std::defer_lock), target_lock(target.busy, std::defer_lock);
+  if (&source == &target) {
+    source_lock.lock();
+  } else {
+    std::lock(source_lock, target_lock);
+  }
+  return T ? pipeline.register_frames(source.frame, target.frame, *T) : pipeline.register_frames(source.frame, target.frame);
+}
+
+// ---------------------------------------------------------------- odometry
+/// eadreg::Odometry over a ModelPipeline, with the pose of every added scan.
+struct PyOdometry {
+  std::shared_ptr<PipelineSpec> spec;  ///< owns the pipeline the odometry refers to
+  std::unique_ptr<eadreg::Odometry<eadreg::ModelPipeline>> odometry;
+  std::vector<std::size_t> ids;
+  std::vector<eadreg::Transform> poses;  ///< NaN for a scan without a pose
+  std::mutex busy;                       ///< one add() at a time
+};
+
+template <class Scalar>
+eadreg::OdometryStep add_map(PyOdometry& o, std::size_t id, const CloudArg& cloud) {
+  return o.odometry->add(id, cloud.map<Scalar>());
+}
+
+eadreg::OdometryStep add_scan(PyOdometry& o, py::handle cloud, py::handle id_arg) {
+  const CloudArg c = cloud_arg(cloud, "cloud");
+  std::unique_lock<std::mutex> lock(o.busy, std::defer_lock);
+  {
+    py::gil_scoped_release release;
+    lock.lock();
+  }
+  const long long first_free = o.ids.empty() ? 0 : static_cast<long long>(o.ids.back()) + 1;
+  const auto id = static_cast<std::size_t>(id_arg.is_none() ? first_free : integer_option("id", id_arg, 0, std::numeric_limits<long long>::max()));
+  if (!o.ids.empty() && id <= o.ids.back()) {
+    value_error("Odometry.add: ids must increase, found " + std::to_string(id) + " after " + std::to_string(o.ids.back()));
+  }
+  eadreg::OdometryStep step;
+  {
+    py::gil_scoped_release release;
+    step = c.is_float32 ? add_map<float>(o, id, c) : add_map<double>(o, id, c);
+  }
+  o.ids.push_back(id);
+  o.poses.push_back(step.has_pose ? step.T_world_sensor
+                                  : eadreg::Transform::Constant(std::numeric_limits<double>::quiet_NaN()));
+  return step;
+}
+
+py::array_t<double> poses_array(const std::vector<eadreg::Transform>& poses) {
+  py::array_t<double> out({static_cast<py::ssize_t>(poses.size()), py::ssize_t{4}, py::ssize_t{4}});
+  auto view = out.mutable_unchecked<3>();
+  for (std::size_t k = 0; k < poses.size(); ++k)
+    for (int r = 0; r < 4; ++r)
+      for (int c = 0; c < 4; ++c) view(static_cast<py::ssize_t>(k), r, c) = poses[k](r, c);
+  return out;
+}
+
+/// An unpickled Model: embedded_model() for None, else Model.load(path) once per process, so that frames
+/// pickled with one model unpickle with one model (eadreg._models_by_path).
+py::object unpickled_model(py::handle path) {
+  const py::module_ self = py::module_::import("eadreg");
+  if (path.is_none()) return self.attr("embedded_model")();
+  py::dict loaded = self.attr("_models_by_path");
+  if (!loaded.contains(path)) loaded[path] = self.attr("Model").attr("load")(path);
+  return loaded[path];
+}
+
 template <class SourceScalar, class TargetScalar>
 eadreg::RegistrationResult align_maps(const CloudArg& source, const CloudArg& target, const eadreg::AlignOptions& options) {
   return eadreg::align(source.map<SourceScalar>(), target.map<TargetScalar>(), options);
@@ -457,7 +638,9 @@ PYBIND11_MODULE(eadreg, m) {
       .value("low_confidence", eadreg::Status::low_confidence)
       .value("ambiguous", eadreg::Status::ambiguous);
 
-  py::class_<eadreg::Model, std::shared_ptr<eadreg::Model>>(m, "Model",
+  // dynamic_attr: a loaded model keeps its path (`_path`), from which it is unpickled.
+  m.attr("_models_by_path") = py::dict();
+  py::class_<eadreg::Model, std::shared_ptr<eadreg::Model>>(m, "Model", py::dynamic_attr(),
                                                             "A loaded EADReg model; immutable, shared by any number of threads.")
       .def_static(
           "load",
@@ -467,9 +650,27 @@ PYBIND11_MODULE(eadreg, m) {
               py::gil_scoped_release release;
               model = eadreg::Model::load(path);
             }
-            return mutable_model(std::move(model));
+            py::object loaded = py::cast(mutable_model(std::move(model)));
+            loaded.attr("_path") = path;
+            return loaded;
           },
           py::arg("path"), "Reads and validates a weights file (.eadw).")
+      .def_property_readonly(
+          "path", [](py::object self) -> py::object { return self.attr("__dict__").attr("get")("_path"); },
+          "The file it was loaded from; None for embedded_model().")
+      .def_static("_unpickle", &unpickled_model, py::arg("path"))
+      .def("__reduce__",
+           [](py::object self) -> py::object {
+             const py::object path = self.attr("__dict__").attr("get")("_path");
+             if (path.is_none() && self.cast<eadreg::Model*>() != eadreg::embedded_model().get()) {
+               throw py::type_error("eadreg.Model: only a model from Model.load(path) or embedded_model() can be pickled");
+             }
+             // Model._unpickle(path) as methodcaller(...)(Model): pybind11's functions cannot be pickled, a class can.
+             const py::object caller = py::module_::import("operator").attr("methodcaller")("_unpickle", path);
+             return py::make_tuple(caller, py::make_tuple(py::type::of(self)));
+           },
+           "Pickled as its path, loaded once per unpickling process (frames unpickled together share it), or as\n"
+           "embedded_model().")
       .def_property_readonly("name", [](const eadreg::Model& model) { return model.weights().name(); })
       .def_property_readonly("levels", [](const eadreg::Model& model) { return model.hyper().levels; })
       .def_property_readonly("coarse_k", [](const eadreg::Model& model) { return model.hyper().coarse_k; })
@@ -495,6 +696,18 @@ PYBIND11_MODULE(eadreg, m) {
                                for (const eadreg::Transform& T : r.T_fine_steps) steps.append(transform_array(T));
                                return steps;
                              })
+      .def_property_readonly("path", [](const eadreg::RegistrationResult& r) { return eadreg::to_string(r.path); },
+                             "'prior': the refinement from the guess answered; 'global': the global stages")
+      .def_readonly("prior_message", &eadreg::RegistrationResult::prior_message)
+      .def_property_readonly("information",
+                             [](const eadreg::RegistrationResult& r) {
+                               py::array_t<double> out({6, 6});
+                               auto view = out.mutable_unchecked<2>();
+                               for (int i = 0; i < 6; ++i)
+                                 for (int j = 0; j < 6; ++j) view(i, j) = r.information(i, j);
+                               return out;
+                             },
+                             "6 x 6 information matrix of T_target_source, order (omega, v) (docs/result.md)")
       .def_readonly("coarse_k", &eadreg::RegistrationResult::coarse_k)
       .def_readonly("coarse_hypothesis", &eadreg::RegistrationResult::coarse_hypothesis)
       .def_readonly("coarse_confidence", &eadreg::RegistrationResult::coarse_confidence)
@@ -550,6 +763,119 @@ PYBIND11_MODULE(eadreg, m) {
       "Registers source to target (N x 3 float32/float64 arrays) with eadreg::align; the GIL is released meanwhile.\n"
       "model: a Model (default: embedded_model()); preset: 'kitti' or 'paper'; threads: >= 1;\n"
       "further keywords set pipeline options (see eadreg.options()).");
+
+  py::class_<PyFrame, std::shared_ptr<PyFrame>>(m, "Frame",
+                                                "A scan described once for register_frames (pipeline/frame.hpp); made by describe_frame.")
+      .def_property_readonly("scale", [](const PyFrame& f) { return f.frame.scale(); })
+      .def_property_readonly("points", [](const PyFrame& f) { return f.frame.points(); })
+      .def_property_readonly("origin", [](const PyFrame& f) {
+        return py::make_tuple(f.frame.origin.x(), f.frame.origin.y(), f.frame.origin.z());
+      })
+      .def_property_readonly("cloud", [](const PyFrame& f) { return f.cloud; })
+      .def_property_readonly("describe_ms", [](const PyFrame& f) { return f.frame.describe_ms; })
+      .def(py::pickle([](const PyFrame& f) { return frame_state(f); }, &frame_from_state))
+      .def("__repr__", [](const PyFrame& f) {
+        return "<eadreg.Frame points=" + std::to_string(f.frame.points()) + " scale=" + std::to_string(f.frame.scale()) + ">";
+      });
+
+  m.def(
+      "describe_frame",
+      [](py::handle cloud, std::shared_ptr<eadreg::Model> model, const std::string& preset, py::handle threads,
+         py::handle frame_scale, const py::kwargs& options) {
+        return describe_py_frame(cloud, make_spec("describe_frame", model, preset, threads, options), frame_scale);
+      },
+      py::arg("cloud"), py::kw_only(), py::arg("model") = py::none(), py::arg("preset") = "kitti", py::arg("threads") = 1,
+      py::arg("frame_scale") = py::none(),
+      "Describes one cloud for register_frames (Pipeline::describe_frame); the GIL is released meanwhile.\n"
+      "model, preset, threads and the options as for align(); frame_scale: describe at this scene scale\n"
+      "(another frame's .scale: frames registered together need one) instead of the cloud's own.");
+
+  m.def(
+      "register_frames",
+      [](PyFrame& source, PyFrame& target, py::handle guess) { return register_py_frames(source, target, guess); },
+      py::arg("source"), py::arg("target"), py::arg("guess") = py::none(),
+      "Registers two Frames made with the same model, preset and options (Pipeline::register_frames); with\n"
+      "guess (4 x 4 T_target_source), the refinement from it first (result.path, result.prior_message).\n"
+      "The GIL is released meanwhile; a frame in two registrations at once waits for the first.");
+
+  py::class_<eadreg::OdometryStep>(m, "OdometryStep", "What happened to one scan added to an Odometry (odometry/odometry.hpp).")
+      .def_readonly("id", &eadreg::OdometryStep::id)
+      .def_readonly("has_pose", &eadreg::OdometryStep::has_pose)
+      .def_property_readonly("T_world_sensor", [](const eadreg::OdometryStep& s) { return transform_array(s.T_world_sensor); })
+      .def_readonly("segment_start", &eadreg::OdometryStep::segment_start)
+      .def_readonly("segment", &eadreg::OdometryStep::segment)
+      .def_readonly("registered", &eadreg::OdometryStep::registered)
+      .def_readonly("reference", &eadreg::OdometryStep::reference)
+      .def_readonly("guessed", &eadreg::OdometryStep::guessed)
+      .def_readonly("deskewed", &eadreg::OdometryStep::deskewed)
+      .def_readonly("result", &eadreg::OdometryStep::result)
+      .def_readonly("ms", &eadreg::OdometryStep::ms)
+      .def("__repr__", [](const eadreg::OdometryStep& s) {
+        return "<eadreg.OdometryStep id=" + std::to_string(s.id) + " has_pose=" + (s.has_pose ? "True" : "False") +
+               " status=" + (s.registered ? eadreg::to_string(s.result.status) : "first") + ">";
+      });
+
+  py::class_<PyOdometry, std::shared_ptr<PyOdometry>>(m, "Odometry",
+                                                      "Frame-to-frame odometry (eadreg::Odometry, docs/odometry.md): add scans, read poses.")
+      .def(py::init([](std::shared_ptr<eadreg::Model> model, const std::string& preset, py::handle threads,
+                       py::handle prior, py::handle max_gap, py::handle deskew, const py::kwargs& options) {
+             eadreg::OdometryOptions o;
+             o.prior = eadreg::motion_prior_from_string(choice_option("prior", prior, {"none", "constant-velocity"}));
+             o.max_gap = static_cast<int>(integer_option("max_gap", max_gap, 0, 1 << 20));
+             o.deskew.enabled = bool_option("deskew", deskew);
+             auto odometry = std::make_shared<PyOdometry>();
+             odometry->spec = make_spec("Odometry", model, preset, threads, options);
+             odometry->odometry = std::make_unique<eadreg::Odometry<eadreg::ModelPipeline>>(*odometry->spec->pipeline, o);
+             return odometry;
+           }),
+           py::kw_only(), py::arg("model") = py::none(), py::arg("preset") = "odometry", py::arg("threads") = 1,
+           py::arg("prior") = "constant-velocity", py::arg("max_gap") = 5, py::arg("deskew") = false,
+           "model, preset ('odometry' by default, as `eadreg odometry`), threads and the options as for align();\n"
+           "prior: 'constant-velocity' or 'none'; max_gap and deskew: OdometryOptions (docs/odometry.md).")
+      .def("add", &add_scan, py::arg("cloud"), py::arg("id") = py::none(),
+           "Describes the scan and registers it to the last scan with a pose; returns its OdometryStep.\n"
+           "id: the frame number (increasing; default: the last id + 1, from 0). The GIL is released meanwhile.")
+      .def_property_readonly("poses", [](const PyOdometry& o) { return poses_array(o.poses); },
+                             "N x 4 x 4: T_world_sensor of every added scan, NaN where it has no pose")
+      .def_property_readonly("ids", [](const PyOdometry& o) { return o.ids; })
+      .def_property_readonly("segments", [](const PyOdometry& o) { return o.odometry->segments(); })
+      .def("__len__", [](const PyOdometry& o) { return o.ids.size(); });
+
+  m.def(
+      "read_pair_list",
+      [](const std::string& path) {
+        std::vector<eadreg::io::FramePair> pairs;
+        {
+          py::gil_scoped_release release;
+          pairs = eadreg::io::read_pair_list(path);
+        }
+        py::list out;
+        for (const eadreg::io::FramePair& p : pairs) out.append(py::make_tuple(p.source, p.target, transform_array(p.T_target_source)));
+        return out;
+      },
+      py::arg("path"), "The pair list `eadreg eval --pairs` reads: [(source, target, T_target_source 4 x 4), ...].");
+
+  m.def(
+      "summarize",
+      [](const std::vector<std::tuple<double, double, bool, double>>& metrics) {
+        std::vector<eadreg::PairMetrics> per_pair;
+        for (const auto& [rte, rre, success, ms] : metrics) per_pair.push_back({rre, rte, success, ms});
+        const eadreg::MetricsSummary s = eadreg::summarize(per_pair);
+        py::dict d;
+        d["pairs"] = s.pairs;
+        d["succeeded"] = s.successes;
+        d["recall"] = s.recall;
+        d["rte_mean_m"] = s.rte_mean_m;
+        d["rte_std_m"] = s.rte_std_m;
+        d["rre_mean_deg"] = s.rre_mean_deg;
+        d["rre_std_deg"] = s.rre_std_deg;
+        d["time_median_ms"] = s.time_median_ms;
+        d["time_mean_ms"] = s.time_mean_ms;
+        return d;
+      },
+      py::arg("metrics"),
+      "eadreg::summarize (core/metrics.hpp), as `eadreg eval` sums up: metrics is [(rte_m, rre_deg, success,\n"
+      "time_ms), ...] of the registered pairs; NaN in the dict where there is nothing to average.");
 
   m.def(
       "options",

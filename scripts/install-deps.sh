@@ -6,7 +6,7 @@ packages=(
   build-essential cmake git
   libeigen3-dev libnanoflann-dev catch2 libbenchmark-dev libpng-dev
   pybind11-dev python3-dev
-  python3-numpy python3-torch libopenblas0-pthread python3-open3d python3-sklearn python3-matplotlib
+  python3-numpy python3-torch libopenblas0-pthread python3-open3d python3-sklearn python3-matplotlib python3-distributed
   clang libclang-rt-14-dev
 )
 missing=()

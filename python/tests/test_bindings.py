@@ -1,17 +1,20 @@
 """Tests of the eadreg Python module, run by ctest (python/CMakeLists.txt).
 
-    test_bindings.py GROUP --data DIR --cli EADREG --model FILE.eadw
+    test_bindings.py GROUP --data DIR --sequence DIR --cli EADREG --frames-cpp PROGRAM --model FILE.eadw
 
-GROUP is one of matches_cpp, bad_inputs, threads, api, option_reader. DIR
-holds the simulated HDL-64E sequence written by eadreg-sim (pair 0 -> 10 in
-DIR/pairs/00.txt); EADREG is the CLI, whose `register --json` gives the
-C++ answer. option_reader (also part of bad_inputs) needs none of the three:
-scripts/sanitize.sh runs it under ASan. Plain asserts: no pytest needed.
+GROUP is one of matches_cpp, bad_inputs, threads, api, frames, odometry, dask, option_reader. --data holds
+the simulated HDL-64E pair written by eadreg-sim (pair 0 -> 10 in DIR/pairs/00.txt), --sequence the
+simulated 100-frame VLP-16 sequence (odometry, dask); EADREG is the CLI, whose `register --json`,
+`odometry` and `eval --json` give the C++ answers, PROGRAM python/tests/register_frames_cpp.cpp (frames).
+option_reader (also part of bad_inputs) needs none of them: scripts/sanitize.sh runs it under ASan.
+Plain asserts: no pytest needed.
 """
 import argparse
 import json
 import math
 import os
+import pickle
+import signal
 import subprocess
 import sys
 import tempfile
@@ -190,6 +193,11 @@ def test_matches_cpp(args):
     assert reversed_source.strides[0] < 0
     r_reversed = eadreg.align(reversed_source, target, model=model)
     assert np.array_equal(r_reversed.T_target_source, r.T_target_source), "a negative-stride view changed the answer"
+    # An unpickled array's dtype is equal to numpy's float32, not the same object.
+    unpickled = pickle.loads(pickle.dumps(source))
+    assert unpickled.dtype is not source.dtype
+    assert np.array_equal(eadreg.align(unpickled, target, model=model).T_target_source, r.T_target_source)
+    expect_raises(TypeError, lambda: eadreg.align(source.astype(">f4"), target, model=model), ">f4")
 
     # An organized PCD padded with NaN: the CLI drops the NaN points (io::NonFinite::drop_where_allowed),
     # read_points does with that policy, and both register what the .bin registers.
@@ -412,17 +420,287 @@ def test_api(args):
             eadreg.align(tiny, tiny, model=model, **{name: kitti[name]})  # accepted (too few points: fast)
 
 
+def frames_cpp(args, source_path, target_path, guess=None):
+    """register_frames in C++ (python/tests/register_frames_cpp.cpp), with the guess at full precision."""
+    command = [args.frames_cpp, source_path, target_path, args.model, "kitti"]
+    if guess is not None:
+        command += [repr(float(v)) for v in np.asarray(guess).reshape(-1)]
+    run = subprocess.run(command, capture_output=True, text=True, timeout=240)
+    assert run.returncode == 0, "register_frames_cpp failed: %s" % run.stderr
+    return json.loads(run.stdout)
+
+
+def assert_same_as_frames_cpp(r, expected, what):
+    assert (r.status.name, r.path, r.prior_message) == (expected["status"], expected["path"], expected["prior_message"]), \
+        "%s: %s, C++ %s" % (what, (r.status.name, r.path, r.prior_message), expected)
+    diff = np.abs(r.T_target_source - np.array(expected["T_target_source"]).reshape(4, 4)).max()
+    assert diff <= TOLERANCE, "%s: T differs from C++ by %g" % (what, diff)
+    information = np.array(expected["information"]).reshape(6, 6)
+    scale = max(1.0, np.abs(information).max())
+    diff = np.abs(r.information - information).max()
+    assert diff <= TOLERANCE * scale, "%s: information differs from C++ by %g (of %g)" % (what, diff, scale)
+    assert abs(r.inlier_ratio - expected["inlier_ratio"]) <= TOLERANCE, what
+
+
+def rigid(yaw_deg, translation):
+    T = np.eye(4)
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:3, 3] = translation
+    return T
+
+
+def assert_same_result(a, b, what):
+    assert a.status == b.status and a.path == b.path and a.prior_message == b.prior_message, what
+    assert np.array_equal(a.T_target_source, b.T_target_source), "%s: T differs" % what
+    assert np.array_equal(a.information, b.information), "%s: information differs" % what
+    assert a.inlier_ratio == b.inlier_ratio and a.structure_ratio == b.structure_ratio, what
+
+
+def check_open3d(source, target, model, r_numpy):
+    """An open3d.geometry.PointCloud registers exactly as its points as a numpy array; open3d is imported only
+    by a caller who has such a cloud."""
+    probe = "import sys, numpy, eadreg; c = numpy.random.default_rng(1).uniform(-10, 10, (50, 3)); " \
+            "eadreg.align(c, c); eadreg.describe_frame(c); eadreg.Odometry().add(c); assert 'open3d' not in sys.modules"
+    subprocess.run([sys.executable, "-c", probe], check=True, timeout=120)
+    import open3d  # noqa: PLC0415 - the optional dependency, here only
+    clouds = [open3d.geometry.PointCloud(open3d.utility.Vector3dVector(c.astype(np.float64))) for c in (source, target)]
+    assert np.shares_memory(np.asarray(clouds[0].points), np.asarray(clouds[0].points)), "np.asarray copies the points"
+    r_open3d = eadreg.align(clouds[0], clouds[1], model=model)
+    assert_same_result(r_open3d, eadreg.align(np.asarray(clouds[0].points), np.asarray(clouds[1].points), model=model),
+                       "open3d vs its numpy array")
+    assert_same_result(r_open3d, r_numpy, "open3d vs the float32 array")  # float32 -> float64 is exact
+    frames = [eadreg.describe_frame(c, model=model) for c in clouds]
+    assert_same_result(eadreg.register_frames(*frames), r_numpy, "open3d frames")
+    expect_raises(TypeError, lambda: eadreg.align(open3d.utility.Vector3dVector(source.astype(np.float64)), target),
+                  "open3d.geometry.PointCloud")
+
+
+def check_frames_gil(source_frame, target_frame):
+    """The main thread keeps running during register_frames (the GIL is released)."""
+    span = []
+    worker = threading.Thread(target=lambda: span.extend([time.perf_counter(), eadreg.register_frames(source_frame, target_frame),
+                                                          time.perf_counter()]))
+    ticks = []
+    worker.start()
+    while worker.is_alive():
+        ticks.append(time.perf_counter())
+        time.sleep(0.001)
+    worker.join()
+    start, end = span[0], span[2]
+    middle = [t for t in ticks if start + 0.25 * (end - start) < t < end - 0.25 * (end - start)]
+    assert len(middle) >= 10, "the main thread ran %d times during register_frames: is the GIL held?" % len(middle)
+
+
+def check_frame_errors(source, target, model):
+    kitti = eadreg.describe_frame(source, model=model)
+    paper = eadreg.describe_frame(target, model=model, preset="paper")
+    expect_raises(ValueError, lambda: eadreg.register_frames(kitti, paper), "different models, presets or options")
+    other_seed = eadreg.describe_frame(target, model=model, seed=4)
+    expect_raises(ValueError, lambda: eadreg.register_frames(kitti, other_seed), "different")
+    expect_raises(ValueError, lambda: eadreg.register_frames(kitti, kitti, np.eye(3)), "4 x 4")
+    expect_raises(ValueError, lambda: eadreg.register_frames(kitti, kitti, 2 * np.eye(4)), "guess")
+    expect_raises(ValueError, lambda: eadreg.register_frames(kitti, kitti, np.full((4, 4), np.nan)), "guess")
+    expect_raises(TypeError, lambda: eadreg.register_frames(source, kitti))
+    expect_raises(TypeError, lambda: eadreg.describe_frame(source.tolist()), "numpy array")
+    expect_raises(ValueError, lambda: eadreg.describe_frame(source, frame_scale=0.0), "frame_scale")
+    expect_raises(TypeError, lambda: eadreg.describe_frame(source, bogus=1), "bogus")
+    expect_raises(ValueError, lambda: eadreg.describe_frame(np.zeros((0, 3))), "empty")
+    tiny = eadreg.describe_frame(TINY)
+    expect_raises(ValueError, lambda: eadreg.register_frames(tiny, eadreg.describe_frame(TINY * 1.01)), "one scale")
+    at_its_scale = eadreg.describe_frame(TINY * 1.01, frame_scale=tiny.scale)
+    assert at_its_scale.scale == tiny.scale
+    assert eadreg.register_frames(tiny, at_its_scale).status == eadreg.Status.too_few_points
+    expect_raises(ValueError, lambda: eadreg.Odometry(prior="cv"), "prior")
+    expect_raises(ValueError, lambda: eadreg.Odometry(max_gap=-1), "max_gap")
+    expect_raises(TypeError, lambda: eadreg.Odometry(deskew=1), "deskew")
+    expect_raises(TypeError, lambda: eadreg.Odometry(levels=512), "levels")
+    odometry = eadreg.Odometry()
+    odometry.add(TINY, id=5)
+    expect_raises(ValueError, lambda: odometry.add(TINY, id=5), "ids must increase")
+    assert odometry.ids == [5] and len(odometry) == 1
+    small = eadreg.describe_frame(TINY, model=model)
+    assert pickle.loads(pickle.dumps(small)).points == small.points
+
+
+def test_frames(args):
+    source_path, target_path, T_gt = load_pair(args.data)
+    source, target = eadreg.read_points(source_path), eadreg.read_points(target_path)
+    model = eadreg.Model.load(args.model)
+    frames = [eadreg.describe_frame(c, model=model) for c in (source, target)]
+    assert frames[0].scale == 1.0 and frames[0].points > 1000 and frames[0].origin == (0.0, 0.0, 0.0)
+
+    # Without a guess: align()'s answer, bit for bit, and the C++ register_frames'.
+    r = eadreg.register_frames(*frames)
+    r_align = eadreg.align(source, target, model=model)
+    assert r.ok and r.path == "global" and r.prior_message == "", (r.status, r.path, r.prior_message)
+    assert_same_result(r, r_align, "register_frames vs align")
+    assert_same_as_frames_cpp(r, frames_cpp(args, source_path, target_path), "no guess")
+
+    # The information matrix: 6 x 6, symmetric, positive definite, the C++ one (above).
+    information = r.information
+    assert information.shape == (6, 6) and information.dtype == np.float64
+    assert np.allclose(information, information.T, rtol=1e-12, atol=0), information - information.T
+    assert np.linalg.eigvalsh(information).min() > 0, np.linalg.eigvalsh(information)
+
+    # With a good guess the prior path answers; with a bad one the global path, saying why.
+    r_prior = eadreg.register_frames(*frames, guess=T_gt)
+    assert r_prior.ok and r_prior.path == "prior" and r_prior.prior_message == "", (r_prior.path, r_prior.prior_message)
+    rte, rre = eadreg.rte_rre(r_prior.T_target_source, T_gt)
+    assert rte < 0.2 and rre < 0.5, (rte, rre)
+    assert_same_as_frames_cpp(r_prior, frames_cpp(args, source_path, target_path, T_gt), "good guess")
+    bad_guess = rigid(120.0, [15.0, -10.0, 0.0])
+    r_bad = eadreg.register_frames(*frames, bad_guess)
+    assert r_bad.ok and r_bad.path == "global" and r_bad.prior_message, (r_bad.path, r_bad.prior_message)
+    assert_same_as_frames_cpp(r_bad, frames_cpp(args, source_path, target_path, bad_guess), "bad guess")
+
+    # Pickled: the cloud and the settings; unpickled frames are described again, with the same answer.
+    assert pickle.loads(pickle.dumps(model)).path == args.model
+    assert pickle.loads(pickle.dumps(eadreg.embedded_model())) is eadreg.embedded_model()
+    shipped = pickle.loads(pickle.dumps(frames))
+    assert shipped[0].cloud.dtype == np.float32 and np.array_equal(shipped[0].cloud, source)
+    assert_same_result(eadreg.register_frames(*shipped, guess=T_gt), r_prior, "unpickled frames")
+    paper = eadreg.describe_frame(source, model=model, preset="paper", seed=3, gmm_components=6)
+    assert_same_result(eadreg.register_frames(pickle.loads(pickle.dumps(paper)),
+                                              eadreg.describe_frame(target, model=model, preset="paper", seed=3,
+                                                                    gmm_components=6)),
+                       eadreg.align(source, target, model=model, preset="paper", seed=3, gmm_components=6),
+                       "unpickled paper frame")
+
+    check_frames_gil(*shipped)
+    check_open3d(source, target, model, r_align)
+    check_frame_errors(source, target, model)
+
+
+def sequence_scans(args):
+    velodyne = os.path.join(args.sequence, "sequences", "00", "velodyne")
+    return velodyne, [os.path.join(velodyne, name) for name in sorted(os.listdir(velodyne))]
+
+
+def test_odometry(args):
+    """eadreg.Odometry over the 100 simulated frames gives the poses and steps of `eadreg odometry`."""
+    velodyne, paths = sequence_scans(args)
+    assert len(paths) == 100, len(paths)
+    with tempfile.TemporaryDirectory() as tmp:
+        poses_path, json_path = os.path.join(tmp, "poses.txt"), os.path.join(tmp, "odometry.json")
+        run = subprocess.run([args.cli, "odometry", "--scans", velodyne, "--out", poses_path, "--json", json_path,
+                              "--weights", args.model], capture_output=True, text=True, timeout=280)
+        assert run.returncode == 0, "eadreg odometry failed: %s" % run.stderr
+        cli_poses = np.loadtxt(poses_path)
+        with open(json_path) as f:
+            cli_frames = json.load(f)["frames"]
+    odometry = eadreg.Odometry(model=eadreg.Model.load(args.model))
+    steps = [odometry.add(eadreg.read_points(path)) for path in paths]
+    poses = odometry.poses
+    assert poses.shape == (100, 4, 4) and odometry.ids == list(range(100))
+    assert cli_poses.shape == (100, 12), cli_poses.shape
+    rows = poses[:, :3, :].reshape(100, 12)
+    assert np.array_equal(np.isnan(rows), np.isnan(cli_poses)), "frames without a pose differ"
+    # The CLI writes 10 significant digits (%.9e).
+    assert np.allclose(rows, cli_poses, rtol=1e-9, atol=1e-12, equal_nan=True), np.nanmax(np.abs(rows - cli_poses))
+    for step, frame in zip(steps, cli_frames):
+        assert step.has_pose == frame["has_pose"] and step.segment == frame["segment"], frame["frame"]
+        if step.registered:
+            assert (step.result.status.name, step.result.path, step.reference, step.result.prior_message) == \
+                (frame["status"], frame["path"], frame["reference"], frame["prior_message"]), frame
+    with_pose = sum(s.has_pose for s in steps)
+    prior = sum(s.registered and s.result.path == "prior" for s in steps)
+    assert with_pose >= 95 and prior >= 50, "only %d frames with a pose, %d on the prior path" % (with_pose, prior)
+    print("odometry: %d of 100 frames with a pose, %d on the prior path" % (with_pose, prior))
+
+
+def kill_a_busy_worker(client, futures):
+    """SIGKILLs a worker process while it registers a pair that is not done; returns the pair's key."""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        pending = {f.key for f in futures if not f.done()}
+        assert pending, "every pair finished before a worker could be killed"
+        for address, keys in client.processing().items():
+            busy = pending.intersection(keys)
+            if busy and any(f.done() for f in futures):  # mid-run: some pairs done, this one not
+                pid = client.run(os.getpid, workers=[address])[address]
+                os.kill(pid, signal.SIGKILL)
+                return sorted(busy)[0]
+        time.sleep(0.05)
+    raise AssertionError("no worker was busy with a pending pair")
+
+
+def assert_same_table(table, expected, what):
+    """Equal to `eadreg eval --json` but for the wall times."""
+    timed = {"time_median_ms", "time_mean_ms", "stage_median_ms"}
+    assert list(table) == list(expected), "%s: keys %s, CLI %s" % (what, list(table), list(expected))
+    for key in expected:
+        if key not in timed and key != "per_pair":
+            assert table[key] == expected[key], "%s: %s %r, CLI %r" % (what, key, table[key], expected[key])
+    assert list(table["stage_median_ms"]) == list(expected["stage_median_ms"]), what
+    assert len(table["per_pair"]) == len(expected["per_pair"]), what
+    for got, cli in zip(table["per_pair"], expected["per_pair"]):
+        assert list(got) == list(cli), "%s: pair keys %s, CLI %s" % (what, list(got), list(cli))
+        for key in cli:
+            if key != "ms":
+                assert got[key] == cli[key], "%s: pair %d -> %d: %s %r, CLI %r" % (what, cli["src"], cli["dst"], key,
+                                                                                   got[key], cli[key])
+
+
+def test_dask(args):
+    """eadreg_dask on a 2-worker local cluster, one worker killed mid-run, gives `eadreg eval --json`'s table; so
+    does its entry point on a running scheduler (--scheduler)."""
+    import distributed  # noqa: PLC0415 - this group only
+    import eadreg_dask  # noqa: PLC0415
+
+    velodyne, _ = sequence_scans(args)
+    with open(os.path.join(args.sequence, "pairs", "00.txt")) as f:
+        lines = f.readlines()[:60:6]  # 10 pairs, 0 -> 10 ... 54 -> 64
+    lines.append(lines[0].replace("0 10 ", "0 500 ", 1))  # frame 500 does not exist: an error entry
+    with tempfile.TemporaryDirectory() as tmp:
+        pairs_path, cli_json, dask_json = (os.path.join(tmp, name) for name in ("pairs.txt", "cli.json", "dask.json"))
+        with open(pairs_path, "w") as f:
+            f.writelines(lines)
+        run = subprocess.run([args.cli, "eval", "--pairs", pairs_path, "--scans", velodyne, "--json", cli_json,
+                              "--weights", args.model], capture_output=True, text=True, timeout=240)
+        assert run.returncode == 1 and "frame 500" in run.stderr, (run.returncode, run.stderr)  # the missing scan
+        with open(cli_json) as f:
+            expected = json.load(f)
+        assert expected["errors"] == 1 and expected["succeeded"] >= 9, expected
+
+        jobs = eadreg.read_pair_list(pairs_path)
+        settings = eadreg_dask.settings_from(eadreg_dask.parse_args(
+            ["--pairs", pairs_path, "--scans", velodyne, "--json", dask_json]))
+        with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+                distributed.Client(cluster) as client:
+            futures = eadreg_dask.submit_pairs(client, jobs, settings, args.model)
+            killed = kill_a_busy_worker(client, futures)
+            table = eadreg_dask.summary_table(client.gather(futures))
+            assert_same_table(table, expected, "a worker killed while registering %s" % killed)
+
+            # The entry point, on this cluster's scheduler.
+            run = subprocess.run([sys.executable, "-m", "eadreg_dask", "--pairs", pairs_path, "--scans", velodyne,
+                                  "--json", dask_json, "--weights", args.model, "--scheduler", cluster.scheduler_address],
+                                 capture_output=True, text=True, timeout=240)
+            assert run.returncode == 1 and "frame 500" in run.stderr, (run.returncode, run.stderr)
+            with open(dask_json) as f:
+                assert_same_table(json.load(f), expected, "python3 -m eadreg_dask --scheduler")
+    print("dask: %d pairs, one worker killed while registering %s" % (len(jobs), killed))
+
+
 def main():
     tests = {"matches_cpp": test_matches_cpp, "bad_inputs": test_bad_inputs, "threads": test_threads, "api": test_api,
+             "frames": test_frames, "odometry": test_odometry, "dask": test_dask,
              "option_reader": lambda args: check_option_reader()}
     parser = argparse.ArgumentParser()
     parser.add_argument("group", choices=sorted(tests))
     parser.add_argument("--data")
+    parser.add_argument("--sequence")
     parser.add_argument("--cli")
+    parser.add_argument("--frames-cpp")
     parser.add_argument("--model")
     args = parser.parse_args()
     if args.group != "option_reader" and not (args.data and args.cli and args.model):
         parser.error("%s needs --data, --cli and --model" % args.group)
+    if args.group in ("odometry", "dask") and not args.sequence:
+        parser.error("%s needs --sequence" % args.group)
+    if args.group == "frames" and not args.frames_cpp:
+        parser.error("frames needs --frames-cpp")
     start = time.perf_counter()
     tests[args.group](args)
     print("python_%s: passed in %.1f s" % (args.group, time.perf_counter() - start))
