@@ -35,6 +35,9 @@ class ModelPlugin(distributed.WorkerPlugin):
         self.model = None
 
     def setup(self, worker):
+        # As the CLI does: the nanny starts workers with MALLOC_TRIM_THRESHOLD_ set, which hands every
+        # registration's work buffers back to the kernel (core/memory.hpp).
+        eadreg.retain_freed_memory()
         self.model = eadreg.Model.load(self.weights) if self.weights else eadreg.embedded_model()
 
 
@@ -114,10 +117,15 @@ def evaluate(client, jobs, settings, weights=None):
     return summary_table(client.gather(submit_pairs(client, jobs, settings, weights)))
 
 
-def settings_from(args):
-    return {"scans": args.scans, "preset": args.preset, "threads": args.threads, "options": args.options,
-            "vertical_angle_correction": args.vertical_angle_correction, "success_rte": args.success_rte,
-            "success_rre": args.success_rre}
+def pair_settings(scans, preset="kitti", threads=1, options=None, vertical_angle_correction=0.0, success_rte=2.0,
+                  success_rre=5.0):
+    """What every task needs besides its pair: the scan directory (as the workers see it), align()'s preset, threads
+    and keywords, the scans' vertical angle correction and the success thresholds. Checked here, before any work."""
+    options = dict(options or {})
+    eadreg.options(preset, threads=threads, **options)
+    return {"scans": scans, "preset": preset, "threads": threads, "options": options,
+            "vertical_angle_correction": vertical_angle_correction, "success_rte": success_rte,
+            "success_rre": success_rre}
 
 
 def parse_args(argv):
@@ -155,8 +163,8 @@ def main(argv=None):
         jobs = jobs[:args.limit]
     if not jobs:
         raise SystemExit("eadreg_dask: no pairs in %s" % args.pairs)
-    settings = settings_from(args)
-    eadreg.options(args.preset, threads=args.threads, **settings["options"])  # bad options fail before any work
+    settings = pair_settings(args.scans, args.preset, args.threads, args.options, args.vertical_angle_correction,
+                             args.success_rte, args.success_rre)
     with open(args.json, "w") as out:  # opened first: a bad path fails at once
         if args.scheduler:
             with distributed.Client(args.scheduler) as client:

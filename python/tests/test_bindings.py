@@ -664,8 +664,7 @@ def test_dask(args):
         assert expected["errors"] == 1 and expected["succeeded"] >= 9, expected
 
         jobs = eadreg.read_pair_list(pairs_path)
-        settings = eadreg_dask.settings_from(eadreg_dask.parse_args(
-            ["--pairs", pairs_path, "--scans", velodyne, "--json", dask_json]))
+        settings = eadreg_dask.pair_settings(velodyne)
         with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
                 distributed.Client(cluster) as client:
             futures = eadreg_dask.submit_pairs(client, jobs, settings, args.model)
