@@ -75,9 +75,8 @@ def register_pair(job, settings):
 def submit_pairs(client, jobs, settings, weights=None):
     """Registers the model plugin and submits one task per (source, target, T_gt) job; returns the futures."""
     client.register_worker_plugin(ModelPlugin(weights), name=PLUGIN_NAME)
-    # pure=False: a pair listed twice is registered twice, as the CLI does.
-    return [client.submit(register_pair, job, settings, pure=False, key="eadreg-pair-%d-%d-%d" % (i, job[0], job[1]))
-            for i, job in enumerate(jobs)]
+    # pure=False: a pair listed twice, or submitted again, is registered again, as the CLI does.
+    return [client.submit(register_pair, job, settings, pure=False) for job in jobs]
 
 
 def median(values):
@@ -112,9 +111,24 @@ def summary_table(outcomes):
     return table
 
 
+def gather_outcomes(futures, jobs):
+    """The (entry, stage_times) of every pair, in order; a task that failed for good (an unexpected exception,
+    or more workers lost while running it than the scheduler allows) is the pair's error entry, not the run's."""
+    distributed.wait(futures)
+    outcomes = []
+    for future, (source, target, _) in zip(futures, jobs):
+        try:
+            outcomes.append(future.result())
+        except Exception as e:  # noqa: BLE001 - whatever ended the task is the pair's message
+            entry = {"src": source, "dst": target, "status": "error", "error": "%s: %s" % (type(e).__name__, e),
+                     "success": False}
+            outcomes.append((entry, None))
+    return outcomes
+
+
 def evaluate(client, jobs, settings, weights=None):
     """Registers every job on the client's cluster and returns the `eadreg eval --json` table."""
-    return summary_table(client.gather(submit_pairs(client, jobs, settings, weights)))
+    return summary_table(gather_outcomes(submit_pairs(client, jobs, settings, weights), jobs))
 
 
 def pair_settings(scans, preset="kitti", threads=1, options=None, vertical_angle_correction=0.0, success_rte=2.0,

@@ -429,13 +429,16 @@ py::dict options_dict(const eadreg::PipelineOptions& o) {
 }
 
 // ---------------------------------------------------------------- results
-py::array_t<double> transform_array(const eadreg::Transform& T) {
-  py::array_t<double> out({4, 4});
+template <class Matrix>
+py::array_t<double> matrix_array(const Matrix& A) {
+  py::array_t<double> out({static_cast<py::ssize_t>(A.rows()), static_cast<py::ssize_t>(A.cols())});
   auto view = out.mutable_unchecked<2>();
-  for (int r = 0; r < 4; ++r)
-    for (int c = 0; c < 4; ++c) view(r, c) = T(r, c);
+  for (Eigen::Index r = 0; r < A.rows(); ++r)
+    for (Eigen::Index c = 0; c < A.cols(); ++c) view(r, c) = A(r, c);
   return out;
 }
+
+py::array_t<double> transform_array(const eadreg::Transform& T) { return matrix_array(T); }
 
 eadreg::Transform transform_arg(py::handle value, const char* what) {
   const auto array = py::array_t<double, py::array::forcecast>::ensure(value);
@@ -525,6 +528,7 @@ std::shared_ptr<PyFrame> describe_py_frame(py::handle cloud, std::shared_ptr<Pip
   std::optional<double> scale;
   if (!frame_scale.is_none()) scale = real_option("frame_scale", frame_scale, 1e-6, 1e6);
   f->cloud = py::module_::import("numpy").attr("array")(c.array, py::arg("copy") = true);
+  f->cloud.attr("setflags")(py::arg("write") = false);  // what the frame pickles as: read-only
   const eadreg::ModelPipeline& pipeline = *f->spec->pipeline;
   py::gil_scoped_release release;
   f->frame = c.is_float32 ? describe_map<float>(pipeline, c, scale) : describe_map<double>(pipeline, c, scale);
@@ -569,6 +573,7 @@ struct PyOdometry {
   std::unique_ptr<eadreg::Odometry<eadreg::ModelPipeline>> odometry;
   std::vector<std::size_t> ids;
   std::vector<eadreg::Transform> poses;  ///< NaN for a scan without a pose
+  int segments = 1;                      ///< odometry->segments() after the last add(), read without the lock
   std::mutex busy;                       ///< one add() at a time
 };
 
@@ -595,6 +600,7 @@ eadreg::OdometryStep add_scan(PyOdometry& o, py::handle cloud, py::handle id_arg
     step = c.is_float32 ? add_map<float>(o, id, c) : add_map<double>(o, id, c);
   }
   o.ids.push_back(id);
+  o.segments = o.odometry->segments();
   o.poses.push_back(step.has_pose ? step.T_world_sensor
                                   : eadreg::Transform::Constant(std::numeric_limits<double>::quiet_NaN()));
   return step;
@@ -638,8 +644,8 @@ PYBIND11_MODULE(eadreg, m) {
       .value("low_confidence", eadreg::Status::low_confidence)
       .value("ambiguous", eadreg::Status::ambiguous);
 
+  m.attr("_models_by_path") = py::dict();  // unpickled_model's
   // dynamic_attr: a loaded model keeps its path (`_path`), from which it is unpickled.
-  m.attr("_models_by_path") = py::dict();
   py::class_<eadreg::Model, std::shared_ptr<eadreg::Model>>(m, "Model", py::dynamic_attr(),
                                                             "A loaded EADReg model; immutable, shared by any number of threads.")
       .def_static(
@@ -699,14 +705,7 @@ PYBIND11_MODULE(eadreg, m) {
       .def_property_readonly("path", [](const eadreg::RegistrationResult& r) { return eadreg::to_string(r.path); },
                              "'prior': the refinement from the guess answered; 'global': the global stages")
       .def_readonly("prior_message", &eadreg::RegistrationResult::prior_message)
-      .def_property_readonly("information",
-                             [](const eadreg::RegistrationResult& r) {
-                               py::array_t<double> out({6, 6});
-                               auto view = out.mutable_unchecked<2>();
-                               for (int i = 0; i < 6; ++i)
-                                 for (int j = 0; j < 6; ++j) view(i, j) = r.information(i, j);
-                               return out;
-                             },
+      .def_property_readonly("information", [](const eadreg::RegistrationResult& r) { return matrix_array(r.information); },
                              "6 x 6 information matrix of T_target_source, order (omega, v) (docs/result.md)")
       .def_readonly("coarse_k", &eadreg::RegistrationResult::coarse_k)
       .def_readonly("coarse_hypothesis", &eadreg::RegistrationResult::coarse_hypothesis)
@@ -838,7 +837,7 @@ PYBIND11_MODULE(eadreg, m) {
       .def_property_readonly("poses", [](const PyOdometry& o) { return poses_array(o.poses); },
                              "N x 4 x 4: T_world_sensor of every added scan, NaN where it has no pose")
       .def_property_readonly("ids", [](const PyOdometry& o) { return o.ids; })
-      .def_property_readonly("segments", [](const PyOdometry& o) { return o.odometry->segments(); })
+      .def_property_readonly("segments", [](const PyOdometry& o) { return o.segments; })
       .def("__len__", [](const PyOdometry& o) { return o.ids.size(); });
 
   m.def(

@@ -310,9 +310,13 @@ def test_threads(args):
         assert np.array_equal(results[i].T_target_source, serial[i].T_target_source), \
             "pair %d: two threads at once gave another answer than one" % i
         assert results[i].inlier_ratio == serial[i].inlier_ratio
-    start, end = spans[0]
+    assert_ran_meanwhile(ticks, *spans[0], "align()")
+
+
+def assert_ran_meanwhile(ticks, start, end, call):
+    """The main thread ticked during the middle half of CALL, which ran from START to END on another thread."""
     middle = [t for t in ticks if start + 0.25 * (end - start) < t < end - 0.25 * (end - start)]
-    assert len(middle) >= 10, "the main thread ran %d times during the middle of align(): is the GIL held?" % len(middle)
+    assert len(middle) >= 10, "the main thread ran %d times during the middle of %s: is the GIL held?" % (len(middle), call)
 
 
 def check_read_points_non_finite(raw):
@@ -487,9 +491,7 @@ def check_frames_gil(source_frame, target_frame):
         ticks.append(time.perf_counter())
         time.sleep(0.001)
     worker.join()
-    start, end = span[0], span[2]
-    middle = [t for t in ticks if start + 0.25 * (end - start) < t < end - 0.25 * (end - start)]
-    assert len(middle) >= 10, "the main thread ran %d times during register_frames: is the GIL held?" % len(middle)
+    assert_ran_meanwhile(ticks, span[0], span[2], "register_frames")
 
 
 def check_frame_errors(source, target, model):
@@ -559,6 +561,7 @@ def test_frames(args):
     assert pickle.loads(pickle.dumps(eadreg.embedded_model())) is eadreg.embedded_model()
     shipped = pickle.loads(pickle.dumps(frames))
     assert shipped[0].cloud.dtype == np.float32 and np.array_equal(shipped[0].cloud, source)
+    assert not frames[0].cloud.flags.writeable
     assert_same_result(eadreg.register_frames(*shipped, guess=T_gt), r_prior, "unpickled frames")
     paper = eadreg.describe_frame(source, model=model, preset="paper", seed=3, gmm_components=6)
     assert_same_result(eadreg.register_frames(pickle.loads(pickle.dumps(paper)),
@@ -588,11 +591,13 @@ def test_odometry(args):
         assert run.returncode == 0, "eadreg odometry failed: %s" % run.stderr
         cli_poses = np.loadtxt(poses_path)
         with open(json_path) as f:
-            cli_frames = json.load(f)["frames"]
+            cli_run = json.load(f)
+        cli_frames = cli_run["frames"]
     odometry = eadreg.Odometry(model=eadreg.Model.load(args.model))
     steps = [odometry.add(eadreg.read_points(path)) for path in paths]
     poses = odometry.poses
-    assert poses.shape == (100, 4, 4) and odometry.ids == list(range(100))
+    assert poses.shape == (100, 4, 4) and odometry.ids == list(range(100)) and len(odometry) == 100
+    assert odometry.segments == cli_run["segments"], (odometry.segments, cli_run["segments"])
     assert cli_poses.shape == (100, 12), cli_poses.shape
     rows = poses[:, :3, :].reshape(100, 12)
     assert np.array_equal(np.isnan(rows), np.isnan(cli_poses)), "frames without a pose differ"
@@ -669,8 +674,13 @@ def test_dask(args):
                 distributed.Client(cluster) as client:
             futures = eadreg_dask.submit_pairs(client, jobs, settings, args.model)
             killed = kill_a_busy_worker(client, futures)
-            table = eadreg_dask.summary_table(client.gather(futures))
+            table = eadreg_dask.summary_table(eadreg_dask.gather_outcomes(futures, jobs))
             assert_same_table(table, expected, "a worker killed while registering %s" % killed)
+
+            # A task that fails for good (here a TypeError on the worker) is its pair's error entry.
+            broken = dict(settings, scans=None)
+            [(entry, stages)] = eadreg_dask.gather_outcomes(eadreg_dask.submit_pairs(client, jobs[:1], broken), jobs[:1])
+            assert entry["status"] == "error" and entry["error"].startswith("TypeError") and stages is None, entry
 
             # The entry point, on this cluster's scheduler.
             run = subprocess.run([sys.executable, "-m", "eadreg_dask", "--pairs", pairs_path, "--scans", velodyne,
