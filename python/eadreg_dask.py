@@ -4,9 +4,10 @@
 
 Each worker loads the model once (a worker plugin, run again on a restarted worker), reads the two scans of
 a pair itself and registers them with eadreg.align; the client gathers one entry per pair, with the keys and
-values of `eadreg eval --json` (docs/eval-json.md). A pair whose scans cannot be read or registered is an
-entry with status "error", not a failure of the run; a task whose worker dies is run again on another one
-(the scheduler's own rescheduling, up to `distributed.scheduler.allowed-failures` times).
+values of `eadreg eval --json` (docs/eval-json.md). A task whose worker dies is run again on another one
+(the scheduler's own rescheduling, up to `distributed.scheduler.allowed-failures` times); a pair whose scans
+cannot be read or registered, or whose task fails for good, is an entry with status "error", not a failure
+of the run.
 """
 import argparse
 import json
@@ -148,7 +149,7 @@ def parse_args(argv):
     parser.add_argument("--scans", required=True, help="directory of NNNNNN.bin/.ply/.pcd scans, as seen by the workers")
     parser.add_argument("--json", required=True, help="output: the `eadreg eval --json` table")
     parser.add_argument("--scheduler", help="address of a running scheduler (tcp://HOST:8786); default: a local cluster")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes of the local cluster (2)")
+    parser.add_argument("--workers", type=int, default=2, help="worker processes of the local cluster (2; not with --scheduler)")
     parser.add_argument("--weights", help="model file, readable on every worker (default: the embedded model)")
     parser.add_argument("--preset", default="kitti", choices=("kitti", "paper", "odometry"))
     parser.add_argument("--threads", type=int, default=1, help="threads per registration (1)")
