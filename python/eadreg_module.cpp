@@ -582,22 +582,29 @@ eadreg::OdometryStep add_map(PyOdometry& o, std::size_t id, const CloudArg& clou
   return o.odometry->add(id, cloud.map<Scalar>());
 }
 
-eadreg::OdometryStep add_scan(PyOdometry& o, py::handle cloud, py::handle id_arg) {
-  const CloudArg c = cloud_arg(cloud, "cloud");
+/// The id of the next scan: `id_arg`, or the last id + 1 (0 first); ids must increase.
+std::size_t next_id(const PyOdometry& o, py::handle id_arg, const char* what) {
+  const long long first_free = o.ids.empty() ? 0 : static_cast<long long>(o.ids.back()) + 1;
+  const auto id = static_cast<std::size_t>(id_arg.is_none() ? first_free : integer_option("id", id_arg, 0, std::numeric_limits<long long>::max()));
+  if (!o.ids.empty() && id <= o.ids.back()) {
+    value_error(std::string(what) + ": ids must increase, found " + std::to_string(id) + " after " + std::to_string(o.ids.back()));
+  }
+  return id;
+}
+
+/// Adds a scan, or with `missing` a frame without one (Odometry::add_missing).
+eadreg::OdometryStep add_scan(PyOdometry& o, py::handle cloud, py::handle id_arg, bool missing = false) {
+  const CloudArg c = missing ? CloudArg{} : cloud_arg(cloud, "cloud");
   std::unique_lock<std::mutex> lock(o.busy, std::defer_lock);
   {
     py::gil_scoped_release release;
     lock.lock();
   }
-  const long long first_free = o.ids.empty() ? 0 : static_cast<long long>(o.ids.back()) + 1;
-  const auto id = static_cast<std::size_t>(id_arg.is_none() ? first_free : integer_option("id", id_arg, 0, std::numeric_limits<long long>::max()));
-  if (!o.ids.empty() && id <= o.ids.back()) {
-    value_error("Odometry.add: ids must increase, found " + std::to_string(id) + " after " + std::to_string(o.ids.back()));
-  }
+  const std::size_t id = next_id(o, id_arg, missing ? "Odometry.add_missing" : "Odometry.add");
   eadreg::OdometryStep step;
   {
     py::gil_scoped_release release;
-    step = c.is_float32 ? add_map<float>(o, id, c) : add_map<double>(o, id, c);
+    step = missing ? o.odometry->add_missing(id) : c.is_float32 ? add_map<float>(o, id, c) : add_map<double>(o, id, c);
   }
   o.ids.push_back(id);
   o.segments = o.odometry->segments();
@@ -831,9 +838,15 @@ PYBIND11_MODULE(eadreg, m) {
            py::arg("prior") = "constant-velocity", py::arg("max_gap") = 5, py::arg("deskew") = false,
            "model, preset ('odometry' by default, as `eadreg odometry`), threads and the options as for align();\n"
            "prior: 'constant-velocity' or 'none'; max_gap and deskew: OdometryOptions (docs/odometry.md).")
-      .def("add", &add_scan, py::arg("cloud"), py::arg("id") = py::none(),
+      .def(
+          "add", [](PyOdometry& o, py::handle cloud, py::handle id) { return add_scan(o, cloud, id); }, py::arg("cloud"),
+          py::arg("id") = py::none(),
            "Describes the scan and registers it to the last scan with a pose; returns its OdometryStep.\n"
            "id: the frame number (increasing; default: the last id + 1, from 0). The GIL is released meanwhile.")
+      .def(
+          "add_missing", [](PyOdometry& o, py::handle id) { return add_scan(o, py::none(), id, true); }, py::arg("id") = py::none(),
+          "A frame without a scan (missing or unreadable): no pose (NaN in poses); the next scan is registered to the\n"
+          "last one with a pose without a prior (Odometry::add_missing, docs/odometry.md).")
       .def_property_readonly("poses", [](const PyOdometry& o) { return poses_array(o.poses); },
                              "N x 4 x 4: T_world_sensor of every added scan, NaN where it has no pose")
       .def_property_readonly("ids", [](const PyOdometry& o) { return o.ids; })

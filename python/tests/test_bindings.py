@@ -14,6 +14,7 @@ import json
 import math
 import os
 import pickle
+import shutil
 import signal
 import subprocess
 import sys
@@ -612,6 +613,27 @@ def test_odometry(args):
     prior = sum(s.registered and s.result.path == "prior" for s in steps)
     assert with_pose >= 95 and prior >= 50, "only %d frames with a pose, %d on the prior path" % (with_pose, prior)
     print("odometry: %d of 100 frames with a pose, %d on the prior path" % (with_pose, prior))
+
+    # Frames 0..20 with frame 10 missing: add_missing gives the CLI's gap and the poses after it.
+    with tempfile.TemporaryDirectory() as tmp:
+        gap = os.path.join(tmp, "gap")
+        os.mkdir(gap)
+        for k in range(21):
+            if k != 10:
+                shutil.copy(paths[k], gap)
+        poses_path = os.path.join(tmp, "poses.txt")
+        run = subprocess.run([args.cli, "odometry", "--scans", gap, "--out", poses_path, "--weights", args.model],
+                             capture_output=True, text=True, timeout=120)
+        assert run.returncode == 0, "eadreg odometry over a gap failed: %s" % run.stderr
+        cli_poses = np.loadtxt(poses_path)
+    odometry = eadreg.Odometry(model=eadreg.Model.load(args.model))
+    for k in range(21):
+        step = odometry.add_missing(k) if k == 10 else odometry.add(eadreg.read_points(paths[k]), id=k)
+        assert step.has_pose == (k != 10), k
+    rows = odometry.poses[:, :3, :].reshape(21, 12)
+    assert np.isnan(rows[10]).all() and np.isnan(cli_poses[10]).all() and not np.isnan(np.delete(rows, 10, 0)).any()
+    assert np.allclose(rows, cli_poses, rtol=1e-9, atol=1e-12, equal_nan=True), np.nanmax(np.abs(rows - cli_poses))
+    expect_raises(ValueError, lambda: odometry.add_missing(20), "ids must increase")
 
 
 def kill_a_busy_worker(client, futures):
