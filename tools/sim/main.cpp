@@ -1,5 +1,5 @@
 // eadreg-sim: simulates one LiDAR sequence and writes it in the KITTI
-// odometry layout (DESIGN.md §5) with a pair list in HRegNet's format.
+// odometry layout (docs/io.md) with a pair list in HRegNet's format.
 //
 //   eadreg-sim --seed 7 --style suburban --sensor hdl64e --frames 200 --out data/sim --sequence 00
 //

@@ -1,5 +1,5 @@
 #pragma once
-// Registration metrics exactly as HRegNet computes them (DESIGN.md §2):
+// Registration metrics exactly as HRegNet computes them (docs/eval-json.md):
 //   RRE = degrees(arccos(clip((tr(R̂ᵀR) − 1) / 2, −1, 1)))   [degrees]
 //   RTE = ‖t̂ − t‖₂                                          [metres]
 //   success = RTE < 2 m and RRE < 5° (both thresholds are parameters);

@@ -1,5 +1,5 @@
 #pragma once
-// The KITTI odometry layout (DESIGN.md §5): ROOT/sequences/SS/velodyne/NNNNNN.bin,
+// The KITTI odometry layout (docs/io.md): ROOT/sequences/SS/velodyne/NNNNNN.bin,
 // ROOT/sequences/SS/calib.txt (line "Tr:" = T_camera_velodyne), ROOT/poses/SS.txt
 // (one camera pose T_camera0_cameraK per line, 12 numbers = 3x4 row-major), and
 // pair lists in HRegNet's format ("src dst" then T_target_source, 3x4 row-major).

@@ -1,5 +1,5 @@
 #pragma once
-// The learned detector/descriptor backbone (HRegNet's, DESIGN.md §2, sized
+// The learned detector/descriptor backbone (HRegNet's, sized
 // for one CPU core; docs/detector.md): per candidate point, a local encoder
 // over its k nearest dense points and a context encoder over its nearest
 // candidates, then a unit descriptor and the uncertainty σ of eq. 5.

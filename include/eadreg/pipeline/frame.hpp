@@ -1,5 +1,5 @@
 #pragma once
-// A scan described once for registration (DESIGN.md §7): what the pipeline
+// A scan described once for registration: what the pipeline
 // computes from one cloud alone, so that a SLAM frontend registering scan k
 // to k-1 and then k+1 to k describes each scan once. Made by
 // Pipeline::describe_frame; registered by Pipeline::register_frames

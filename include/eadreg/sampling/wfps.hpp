@@ -2,7 +2,7 @@
 // Weighted farthest-point sampling (WFPS), the detector of HRegNet that
 // EADReg's §3.1 uses to pick superpoints.
 //
-// Semantics (HRegNet's, DESIGN.md §2): every point has an uncertainty σ ≥ 0
+// Semantics (HRegNet's; docs/detector.md): every point has an uncertainty σ ≥ 0
 // and a weight w = 1/(σ + 1e-5) divided by the mean weight. The first pick is
 // point 0 of the input (in the pipeline, the first of its tree's leaf order). Each point
 // keeps d_i = min over picks p of w_i·‖x_i − x_p‖²; the next pick is the point

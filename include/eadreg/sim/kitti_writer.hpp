@@ -1,5 +1,5 @@
 #pragma once
-// Writes a simulated sequence in the KITTI odometry layout (DESIGN.md §5):
+// Writes a simulated sequence in the KITTI odometry layout (docs/io.md):
 // ROOT/sequences/SS/velodyne/NNNNNN.bin, ROOT/sequences/SS/calib.txt (KITTI
 // sequence 00's P0 and Tr), ROOT/poses/SS.txt (camera poses, so that
 // T_target_source = Tr⁻¹·P_j⁻¹·P_i·Tr) and ROOT/pairs/SS.txt (HRegNet's pair
