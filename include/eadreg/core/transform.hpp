@@ -1,9 +1,9 @@
 #pragma once
 // Rigid-transform helpers on eadreg::Transform (4x4 double): build from R and
 // t, invert, project a near-rotation onto SO(3), draw a random transform from
-// a seed, measure a rotation angle, and apply a transform to a double cloud
-// (the float version, transform_points(const Transform&, const Points3f&),
-// lives in core/types.hpp).
+// a seed, measure a rotation angle, the cross-product matrix, and apply a
+// transform to a double cloud (the float version, transform_points(const
+// Transform&, const Points3f&), lives in core/types.hpp).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -131,6 +131,13 @@ inline Transform random_rigid_transform(std::mt19937_64& rng, double max_rotatio
 inline Transform random_rigid_transform(std::uint64_t seed, double max_rotation_deg, double max_translation) {
   std::mt19937_64 rng(seed);
   return random_rigid_transform(rng, max_rotation_deg, max_translation);
+}
+
+/// The cross-product matrix [v]x: skew(v) * w = v x w.
+inline Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d S;
+  S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return S;
 }
 
 /// Applies T (4x4) to every column of a double cloud.

@@ -1,0 +1,123 @@
+#pragma once
+// Checks of PipelineOptions before any input is read, so that no stage
+// fails half way through a pair: every unusable setting throws
+// invalid_argument naming the option.
+#include <cmath>
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "eadreg/core/error.hpp"
+#include "eadreg/features/learned_backbone.hpp"
+#include "eadreg/features/normals.hpp"
+#include "eadreg/features/voxel_normals.hpp"
+#include "eadreg/pipeline/options.hpp"
+#include "eadreg/solver/dense_verifier.hpp"
+#include "eadreg/solver/upright_prior.hpp"
+
+namespace eadreg {
+namespace detail {
+
+/// The thread count and the descriptor's settings. `descriptor_name` is the
+/// descriptor policy's type_name; `weights_detector` whether it has a
+/// sigma-weighted detector (detector_sigma_power).
+inline void check_descriptor_options(const PipelineOptions& options, const char* descriptor_name, bool weights_detector) {
+  if (options.threads < 1) throw invalid_argument("Pipeline: threads must be >= 1, got " + std::to_string(options.threads));
+  if (options.descriptor_radii.empty()) throw invalid_argument("Pipeline: descriptor_radii is empty");
+  if (options.detector_sigma_power) {
+    if (!weights_detector) {
+      throw invalid_argument(std::string("Pipeline: detector_sigma_power weights a learned detector; the '") +
+                             descriptor_name + "' descriptor has none");
+    }
+    LearnedDescriptor::require_valid_sigma_power(*options.detector_sigma_power, "Pipeline: detector_sigma_power");
+  }
+  for (float radius : options.descriptor_radii) {
+    if (!(radius > 0.0f)) throw invalid_argument("Pipeline: descriptor radii must be > 0");
+  }
+}
+
+/// The GMM, coarse and fine stages' settings.
+inline void check_stage_options(const PipelineOptions& options) {
+  if (options.coarse.k < 0 || options.fine.k < 0 || options.fine.sampling_steps < 0) {
+    throw invalid_argument("Pipeline: K and S must be >= 0 (0 = the model's)");
+  }
+  if (options.fine.final_solve.iterations < 0 || !(options.fine.final_solve.scale > 0.0) ||
+      !std::isfinite(options.fine.final_solve.scale)) {
+    throw invalid_argument("Pipeline: fine.final_solve needs iterations >= 0 and a finite scale > 0");
+  }
+  if (options.gmm.components < 1) throw invalid_argument("Pipeline: J must be >= 1");
+  if (options.coarse.cliques < 1) throw invalid_argument("Pipeline: coarse.cliques must be >= 1");
+  if (options.coarse.hypotheses < 1) throw invalid_argument("Pipeline: coarse.hypotheses must be >= 1");
+  if (!(options.coarse.support_gate_m > 0.0)) throw invalid_argument("Pipeline: coarse.support_gate_m must be > 0");
+  if (options.coarse.retry_k < 0) throw invalid_argument("Pipeline: coarse.retry_k must be >= 0");
+  require_valid(options.coarse.upright, "Pipeline: coarse.upright");
+}
+
+/// The dense refinement's settings and its final check's.
+inline void check_dense_options(const DenseStageOptions& dense) {
+  DenseVerifier{dense.check}.validate();
+  require_valid_neighbourhood(dense.normals.neighbourhood, "Pipeline: dense.normals");
+  if (dense.normal_method == RefinementNormals::voxel_moments) {
+    require_valid(dense.voxel_normals, "Pipeline: dense.voxel_normals");
+  }
+  if (dense.local_minimum_restarts < 0) throw invalid_argument("Pipeline: dense.local_minimum_restarts must be >= 0");
+  if (dense.unconverged_rounds < 0) throw invalid_argument("Pipeline: dense.unconverged_rounds must be >= 0");
+}
+
+/// The input checks' settings and the scene scale's.
+inline void check_input_options(const InputOptions& input) {
+  if (!(input.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: input.recentre_beyond_m must be >= 0");
+  if (!(input.min_scene_std_m >= 0.0)) throw invalid_argument("Pipeline: input.min_scene_std_m must be >= 0");
+  const SceneScaleOptions& sc = input.scale;
+  if (!(sc.fixed > 0.0 && std::isfinite(sc.fixed))) throw invalid_argument("Pipeline: input.scale.fixed must be finite and > 0");
+  if (!(sc.min_scale > 0.0 && sc.min_scale <= 1.0)) throw invalid_argument("Pipeline: input.scale.min_scale must be in (0, 1]");
+  if (!(sc.reference_std_m > 0.0 && std::isfinite(sc.reference_std_m))) {
+    throw invalid_argument("Pipeline: input.scale.reference_std_m must be finite and > 0");
+  }
+}
+
+}  // namespace detail
+
+/// What the superpoint levels must hold for the stages that consume them:
+/// the points they are sampled from (0: unknown), the candidates K of the
+/// coarse level and of the fine ones, and the GMM's J (0: no GMM).
+struct LevelDemand {
+  std::size_t dense_points = 0;
+  std::size_t coarse_k = 0;
+  std::size_t fine_k = 0;
+  std::size_t gmm_components = 0;
+};
+
+/// Throws invalid_argument for unusable PipelineOptions (the descriptor
+/// arguments as detail::check_descriptor_options takes them).
+inline void validate_pipeline_options(const PipelineOptions& options, const char* descriptor_name, bool weights_detector) {
+  detail::check_descriptor_options(options, descriptor_name, weights_detector);
+  detail::check_stage_options(options);
+  detail::check_dense_options(options.dense);
+  detail::check_input_options(options.input);
+}
+
+/// Throws invalid_argument when the levels the detector samples (`sizes`,
+/// coarse first) cannot feed the stages.
+inline void validate_levels(const std::vector<std::size_t>& sizes, const LevelDemand& demand) {
+  if (sizes.size() < 2) throw invalid_argument("Pipeline: levels: need a coarse and at least one fine level");
+  for (std::size_t l = 0; l < sizes.size(); ++l) {
+    const std::string which = "Pipeline: levels: level " + std::to_string(l) + " (" +
+                              (l == 0 ? std::string("coarse") : std::string("fine")) + ") has " +
+                              std::to_string(sizes[l]) + " superpoints";
+    if (demand.dense_points > 0 && sizes[l] > demand.dense_points) {
+      throw invalid_argument(which + ", more than the " + std::to_string(demand.dense_points) +
+                             " points of the preprocessed cloud they are sampled from");
+    }
+    const std::size_t k = l == 0 ? demand.coarse_k : demand.fine_k;
+    if (sizes[l] < k) {
+      throw invalid_argument(which + ", fewer than the " + std::to_string(k) + " candidates (K) each one needs");
+    }
+    if (l == 0 && sizes[l] < demand.gmm_components) {
+      throw invalid_argument(which + ", fewer than the " + std::to_string(demand.gmm_components) +
+                             " GMM components (J) fitted to them");
+    }
+  }
+}
+
+}  // namespace eadreg
