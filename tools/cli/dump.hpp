@@ -27,7 +27,7 @@ namespace eadreg::cli {
 /// pitch uniform in [-tilt, tilt] (degrees).
 inline Eigen::Matrix3d random_sensor_rotation(std::mt19937_64& rng, double yaw_deg, double tilt_deg) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
-  const double d2r = 3.14159265358979323846 / 180.0;
+  const double d2r = eadreg::detail::kPi / 180.0;
   const double yaw = u(rng) * yaw_deg * d2r, roll = u(rng) * tilt_deg * d2r, pitch = u(rng) * tilt_deg * d2r;
   return (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()) *
           Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitX()))

@@ -37,6 +37,14 @@ namespace detail {
 inline void require_finite_transform(const Transform& T, const char* what) {
   if (!T.allFinite()) throw invalid_argument(std::string(what) + ": transform has a NaN or infinite entry");
 }
+
+/// The rotation angle of R in degrees, arccos(clip((tr R - 1) / 2, -1, 1)),
+/// with the radians turned to degrees as (angle * 180) / pi: the trajectory
+/// metrics' and SymmetryCheck's same-pose test (relative_rotation_error_deg
+/// rounds angle * (180 / pi), HRegNet's).
+inline double arccos_angle_deg(const Eigen::Matrix3d& R) {
+  return std::acos(std::clamp(0.5 * (R.trace() - 1.0), -1.0, 1.0)) * 180.0 / kPi;
+}
 }  // namespace detail
 
 /// Relative rotation error in degrees between an estimate and the ground

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/transform.hpp"
 
 namespace eadreg {
 
@@ -68,7 +69,7 @@ class DdimScheduler {
     for (int t = 0; t < training_steps; ++t) {
       if (schedule == NoiseSchedule::cosine) {
         constexpr double s = 0.008;
-        const double pi = std::acos(-1.0);
+        const double pi = detail::kPi;
         const auto f = [&](double u) {
           const double c = std::cos((u / T + s) / (1.0 + s) * pi / 2.0);
           return c * c;

@@ -32,6 +32,7 @@
 #include <vector>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/transform.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/core/validate.hpp"
 #include "eadreg/features/normals.hpp"
@@ -97,7 +98,7 @@ inline int angle_bin(double y, double x) {
   struct Edges {
     double c[fpfh_bins], s[fpfh_bins];
     Edges() {
-      constexpr double pi = 3.14159265358979323846;
+      constexpr double pi = detail::kPi;
       for (int k = 0; k < fpfh_bins; ++k) {
         c[k] = std::cos(-pi + 2.0 * pi * k / fpfh_bins);
         s[k] = std::sin(-pi + 2.0 * pi * k / fpfh_bins);

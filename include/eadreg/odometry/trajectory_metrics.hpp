@@ -52,10 +52,7 @@ struct TrajectoryErrors {
 
 namespace detail {
 inline Transform relative(const Transform& from, const Transform& to) { return from.inverse() * to; }
-inline double rotation_angle_deg(const Transform& E) {
-  const double c = std::clamp(0.5 * (E.topLeftCorner<3, 3>().trace() - 1.0), -1.0, 1.0);
-  return std::acos(c) * 180.0 / 3.14159265358979323846;
-}
+inline double rotation_angle_deg(const Transform& E) { return arccos_angle_deg(E.topLeftCorner<3, 3>()); }
 inline double median_of(std::vector<double> v) {
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/transform.hpp"
 #include "eadreg/sim/primitives.hpp"
 
 namespace eadreg {
@@ -74,7 +75,7 @@ struct Opening {
 };
 
 namespace detail {
-constexpr double kPi = 3.14159265358979323846;
+using eadreg::detail::kPi;
 inline double smoothstep01(double u) {
   if (u <= 0.0) return 0.0;
   if (u >= 1.0) return 1.0;

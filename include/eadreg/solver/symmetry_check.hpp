@@ -33,6 +33,7 @@
 #include <Eigen/Geometry>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/metrics.hpp"
 #include "eadreg/core/parallel.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/sampling/stride_subset.hpp"
@@ -217,12 +218,12 @@ class SymmetryCheck {
         }
       }
     }
-    std::vector<Turn> turns = {{"+90 deg about the vertical", up, 0.5 * kPi},
-                               {"-90 deg about the vertical", up, -0.5 * kPi},
-                               {"180 deg about the vertical", up, kPi}};
+    std::vector<Turn> turns = {{"+90 deg about the vertical", up, 0.5 * detail::kPi},
+                               {"-90 deg about the vertical", up, -0.5 * detail::kPi},
+                               {"180 deg about the vertical", up, detail::kPi}};
     if (options.flip_about_walls) {
-      turns.push_back({"180 deg about the first wall normal", wall_a, kPi});
-      turns.push_back({"180 deg about the second wall normal", wall_b, kPi});
+      turns.push_back({"180 deg about the first wall normal", wall_a, detail::kPi});
+      turns.push_back({"180 deg about the second wall normal", wall_b, detail::kPi});
     }
 
     const PointToPlaneIcp icp =
@@ -299,8 +300,6 @@ class SymmetryCheck {
   }
 
  private:
-  static constexpr double kPi = 3.14159265358979323846;
-
   void validate() const {
     const SymmetryCheckOptions& o = options;
     if (!(o.shifts_below_std_m >= 0.0)) throw invalid_argument("SymmetryCheckOptions: shifts_below_std_m must be >= 0");
@@ -354,7 +353,7 @@ class SymmetryCheck {
 
   bool same_pose(const Transform& a, const Transform& b) const {
     const Eigen::Matrix3d dR = a.topLeftCorner<3, 3>().transpose() * b.topLeftCorner<3, 3>();
-    const double angle = std::acos(std::min(1.0, std::max(-1.0, 0.5 * (dR.trace() - 1.0)))) * 180.0 / kPi;
+    const double angle = detail::arccos_angle_deg(dR);
     const double shift = (a.topRightCorner<3, 1>() - b.topRightCorner<3, 1>()).norm();
     return angle < options.same_rotation_deg && shift < options.same_translation_m;
   }
