@@ -147,3 +147,37 @@ TEST_CASE("user point types go through align()", "[pipeline]") {
   const eadreg::RegistrationResult from_matrix = eadreg::align(pair.source.xyz, pair.target.xyz, {fixture_model()});
   CHECK(from_structs.T_target_source == from_matrix.T_target_source);
 }
+
+namespace {
+struct NoStageCalls {
+  std::vector<std::size_t> sizes;
+};
+}  // namespace
+
+TEST_CASE("each policy slot's required call is detected", "[pipeline]") {
+  using eadreg::detail::policy_has;
+  namespace d = eadreg::detail;
+  STATIC_REQUIRE(policy_has<eadreg::Preprocessor, d::sampler_call>::value);
+  STATIC_REQUIRE(policy_has<eadreg::SuperpointDetector<>, d::detector_call>::value);
+  STATIC_REQUIRE(policy_has<eadreg::FpfhDescriptor, d::descriptor_identity>::value);
+  STATIC_REQUIRE(policy_has<eadreg::FpfhDescriptor, d::descriptor_compute>::value);
+  STATIC_REQUIRE(policy_has<eadreg::LearnedDescriptor, d::descriptor_identity>::value);
+  STATIC_REQUIRE(d::has_detect_and_describe<eadreg::LearnedDescriptor>::value);
+  STATIC_REQUIRE(policy_has<eadreg::BgmmFilter<eadreg::MeanDistance>, d::outlier_filter_call>::value);
+  STATIC_REQUIRE(policy_has<eadreg::NullOutlierFilter, d::outlier_filter_call>::value);
+  STATIC_REQUIRE(policy_has<eadreg::CoarsePredictor, d::predictor_call>::value);
+  STATIC_REQUIRE(policy_has<eadreg::SpectralConsistency, d::consistency_call>::value);
+  STATIC_REQUIRE(policy_has<eadreg::AutoregressiveDdimRefiner, d::refiner_call>::value);
+  STATIC_REQUIRE(policy_has<eadreg::PointToPlaneIcp, d::dense_refiner_call>::value);
+  // A type without the calls fails every requirement but the sizes.
+  STATIC_REQUIRE(policy_has<NoStageCalls, d::detector_sizes>::value);
+  STATIC_REQUIRE_FALSE(policy_has<NoStageCalls, d::sampler_call>::value);
+  STATIC_REQUIRE_FALSE(policy_has<NoStageCalls, d::detector_call>::value);
+  STATIC_REQUIRE_FALSE(policy_has<NoStageCalls, d::descriptor_compute>::value);
+  STATIC_REQUIRE_FALSE(policy_has<NoStageCalls, d::descriptor_identity>::value);
+  STATIC_REQUIRE_FALSE(policy_has<NoStageCalls, d::outlier_filter_call>::value);
+  STATIC_REQUIRE_FALSE(policy_has<NoStageCalls, d::predictor_call>::value);
+  STATIC_REQUIRE_FALSE(policy_has<NoStageCalls, d::consistency_call>::value);
+  STATIC_REQUIRE_FALSE(policy_has<NoStageCalls, d::refiner_call>::value);
+  STATIC_REQUIRE_FALSE(policy_has<NoStageCalls, d::dense_refiner_call>::value);
+}

@@ -46,6 +46,9 @@ template <class Detector = SuperpointDetector<UniformWeights>, class Descriptor 
           class Consistency = SpectralConsistency, class Refiner = AutoregressiveDdimRefiner,
           class DenseRefiner = PointToPlaneIcp, class Sampler = Preprocessor>
 class Pipeline {
+  static_assert(detail::PolicyRequirements<Sampler, Detector, Descriptor, OutlierFilter, Predictor, Consistency, Refiner,
+                                           DenseRefiner>::met);
+
  public:
   Sampler sampler{};
   Detector detector{};
