@@ -1,5 +1,5 @@
 #pragma once
-// Registration metrics exactly as HRegNet computes them (DESIGN.md §2):
+// Registration metrics exactly as HRegNet computes them (docs/eval-json.md):
 //   RRE = degrees(arccos(clip((tr(R̂ᵀR) − 1) / 2, −1, 1)))   [degrees]
 //   RTE = ‖t̂ − t‖₂                                          [metres]
 //   success = RTE < 2 m and RRE < 5° (both thresholds are parameters);
@@ -36,6 +36,14 @@ struct PairMetrics {
 namespace detail {
 inline void require_finite_transform(const Transform& T, const char* what) {
   if (!T.allFinite()) throw invalid_argument(std::string(what) + ": transform has a NaN or infinite entry");
+}
+
+/// The rotation angle of R in degrees, arccos(clip((tr R - 1) / 2, -1, 1)),
+/// with the radians turned to degrees as (angle * 180) / pi: the trajectory
+/// metrics' and SymmetryCheck's same-pose test (relative_rotation_error_deg
+/// rounds angle * (180 / pi), HRegNet's).
+inline double arccos_angle_deg(const Eigen::Matrix3d& R) {
+  return std::acos(std::clamp(0.5 * (R.trace() - 1.0), -1.0, 1.0)) * 180.0 / kPi;
 }
 }  // namespace detail
 
