@@ -15,7 +15,9 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <string_view>
 #include <thread>
+#include <utility>
 #include <variant>
 #include <vector>
 
@@ -1028,17 +1030,15 @@ TEST_CASE("robustness: a scan mirrored about a horizontal plane is never ok", "[
   for (const float plane : {0.0f, ground}) {
     const Points3f source = mirrored_about(pair.source.xyz, plane);
     for (const Points3f* target : {&pair.source.xyz, &pair.target.xyz}) {
-      for (const char* preset : {"kitti", "odometry", "paper"}) {
-        eadreg::AlignOptions options;
-        options.model = shipped_model();
-        options.pipeline = std::string(preset) == "kitti"      ? eadreg::presets::kitti()
-                           : std::string(preset) == "odometry" ? eadreg::presets::odometry()
-                                                               : eadreg::presets::paper();
+      for (const auto& [preset, pipeline_options] : {std::pair{"kitti", eadreg::presets::kitti()},
+                                                     std::pair{"odometry", eadreg::presets::odometry()},
+                                                     std::pair{"paper", eadreg::presets::paper()}}) {
+        eadreg::AlignOptions options{shipped_model(), pipeline_options};
         const RegistrationResult r = eadreg::align(source, *target, options);
         INFO("mirrored about z = " << plane << ", target " << (target == &pair.source.xyz ? "itself" : "5 frames on")
                                    << ", preset " << preset << ": " << eadreg::to_string(r.status) << ": " << r.message);
         CHECK(r.status != Status::ok);
-        if (std::string(preset) == "paper") continue;
+        if (std::string_view(preset) == "paper") continue;
         options.pipeline.dense.check.mirror.enabled = false;
         const RegistrationResult unchecked = eadreg::align(source, *target, options);
         INFO("without the mirror check: " << eadreg::to_string(unchecked.status) << ": " << unchecked.message);

@@ -109,29 +109,37 @@ struct DenseVerifier {
       c.message = "only " + percent(c.weak_direction_support) +
                   " support along the least constrained horizontal direction (a straight street?)";
     } else {
-      const SymmetryCheck symmetric{options.symmetry};
-      const SymmetryCheckResult symmetry =
-          symmetric.check(source_tree.points(), icp.T_target_source, target_tree, target_normals);
-      c.symmetry_margin = symmetry.margin;
-      if (symmetry.better_nearby >= 0) {
-        c.T_better_nearby = symmetry.alternatives[static_cast<std::size_t>(symmetry.better_nearby)].T_target_source;
-      }
-      if (!symmetry.ok) {
-        c.verdict = DenseVerdict::ambiguous;
-        c.message = symmetry.message;
-      } else {
-        const std::optional<double> answer_support =
-            options.symmetry.enabled ? std::optional<double>(symmetry.answer_support) : std::nullopt;
-        const MirrorCheckResult mirror = MirrorCheck{options.mirror}.check(
-            source_tree.points(), icp.T_target_source, target_tree, target_normals, symmetric, answer_support);
-        c.mirror_gain = mirror.gain;
-        if (!mirror.ok) {
-          c.verdict = DenseVerdict::mirrored;
-          c.message = mirror.message;
-        }
-      }
+      check_alternatives(c, icp.T_target_source, source_tree.points(), target_tree, target_normals);
     }
     return c;
+  }
+
+ private:
+  /// The last two checks of an answer that passed the others: better
+  /// supported than its symmetric alternatives, then than its mirror image
+  /// (which reuses the symmetry check's support of the answer when it ran).
+  void check_alternatives(DenseCheck& c, const Transform& T_target_source, const Points3f& source,
+                          const KdTree3f& target_tree, const Points3f& target_normals) const {
+    const SymmetryCheck symmetric{options.symmetry};
+    const SymmetryCheckResult symmetry = symmetric.check(source, T_target_source, target_tree, target_normals);
+    c.symmetry_margin = symmetry.margin;
+    if (symmetry.better_nearby >= 0) {
+      c.T_better_nearby = symmetry.alternatives[static_cast<std::size_t>(symmetry.better_nearby)].T_target_source;
+    }
+    if (!symmetry.ok) {
+      c.verdict = DenseVerdict::ambiguous;
+      c.message = symmetry.message;
+      return;
+    }
+    const std::optional<double> answer_support =
+        options.symmetry.enabled ? std::optional<double>(symmetry.answer_support) : std::nullopt;
+    const MirrorCheckResult mirror =
+        MirrorCheck{options.mirror}.check(source, T_target_source, target_tree, target_normals, symmetric, answer_support);
+    c.mirror_gain = mirror.gain;
+    if (!mirror.ok) {
+      c.verdict = DenseVerdict::mirrored;
+      c.message = mirror.message;
+    }
   }
 };
 
