@@ -723,6 +723,7 @@ PYBIND11_MODULE(eadreg, m) {
       .def_readonly("structure_ratio", &eadreg::RegistrationResult::structure_ratio)
       .def_readonly("target_structure_share", &eadreg::RegistrationResult::target_structure_share)
       .def_readonly("symmetry_margin", &eadreg::RegistrationResult::symmetry_margin)
+      .def_readonly("collapse_ratio", &eadreg::RegistrationResult::collapse_ratio)
       .def_readonly("mirror_gain", &eadreg::RegistrationResult::mirror_gain)
       .def_readonly("dense_iterations", &eadreg::RegistrationResult::dense_iterations)
       .def_readonly("dense_converged", &eadreg::RegistrationResult::dense_converged)

@@ -15,7 +15,8 @@
 # step errors and the predicted translation std from the information
 # matrix, plus the poses file byte for byte). Prints `identical: N of N
 # pairs` (odometry frames counted as pairs) and exits 1 on any difference
-# (each one listed), 2 on a usage or run error.
+# (each one listed), 2 on a usage or run error. Fields that only NEW_CLI
+# reports are listed and not compared.
 set -euo pipefail
 
 if [[ $# -ne 2 ]]; then
@@ -106,8 +107,14 @@ def load(path):
     with open(path) as f:
         return json.load(f)
 
-def strip(entry):
-    return {k: v for k, v in entry.items() if k not in IGNORED}
+added = set()  # fields only NEW reports: listed, not compared
+
+def strip(entry, base=None):
+    kept = {k: v for k, v in entry.items() if k not in IGNORED}
+    if base is not None:
+        added.update(k for k in kept if k not in base)
+        kept = {k: v for k, v in kept.items() if k in base}
+    return kept
 
 pairs = same = 0
 for run in sorted(os.listdir(os.path.join(work, "base"))):
@@ -122,11 +129,12 @@ for run in sorted(os.listdir(os.path.join(work, "base"))):
         pairs += 1
         key = f"{b['src']}-{b['dst']}"
         differences = []
-        if strip(b) != strip(n):
-            differences.append(f"eval: {strip(b)} vs {strip(n)}")
+        if strip(b) != strip(n, b):
+            differences.append(f"eval: {strip(b)} vs {strip(n, b)}")
         rb_path, rn_path = os.path.join(base_dir, key + ".json"), os.path.join(new_dir, key + ".json")
         try:
-            rb, rn = strip(load(rb_path)), strip(load(rn_path))
+            rb = strip(load(rb_path))
+            rn = strip(load(rn_path), rb)
             for field in sorted(set(rb) | set(rn)):
                 if rb.get(field) != rn.get(field):
                     differences.append(f"register {field}: {rb.get(field)} vs {rn.get(field)}")
@@ -163,6 +171,8 @@ for run in sorted(os.listdir(base_runs)) if os.path.isdir(base_runs) else []:
             print(f"DIFFERENT odometry {run} frame {fb.get('frame')}: {fb} vs {fn}")
     same += run_same
     print(f"  odometry {run}: {run_same} of {len(b_frames)} frames identical, poses file identical")
+if added:
+    print(f"fields only the new CLI reports (not compared): {', '.join(sorted(added))}")
 print(f"identical: {same} of {pairs} pairs")
 sys.exit(0 if same == pairs and pairs > 0 else 1)
 EOF

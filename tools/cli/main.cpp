@@ -106,7 +106,7 @@ void write_result_json(eadreg::cli::JsonWriter& j, const eadreg::RegistrationRes
   j.end_array();
   j.field("coarse_confidence", r.coarse_confidence).field("fine_confidence", r.fine_confidence);
   j.field("inlier_ratio", r.inlier_ratio).field("structure_ratio", r.structure_ratio);
-  j.field("symmetry_margin", r.symmetry_margin).field("mirror_gain", r.mirror_gain);
+  j.field("symmetry_margin", r.symmetry_margin).field("collapse_ratio", r.collapse_ratio).field("mirror_gain", r.mirror_gain);
   j.field("dense_iterations", r.dense_iterations).field("dense_converged", r.dense_converged);
   j.field("scale", r.scale);
   j.field("coarse_k", r.coarse_k).field("coarse_hypothesis", r.coarse_hypothesis).field("total_ms", r.total_ms);
@@ -271,7 +271,8 @@ int cmd_eval(const std::vector<std::string>& argv) {
       j.field("inlier_ratio", o.result.inlier_ratio).field("structure_ratio", o.result.structure_ratio);
       j.field("target_structure_share", o.result.target_structure_share);
       j.field("weak_direction_support", o.result.weak_direction_support);
-      j.field("symmetry_margin", o.result.symmetry_margin).field("mirror_gain", o.result.mirror_gain);
+      j.field("symmetry_margin", o.result.symmetry_margin).field("collapse_ratio", o.result.collapse_ratio);
+      j.field("mirror_gain", o.result.mirror_gain);
       j.field("dense_iterations", o.result.dense_iterations).field("dense_converged", o.result.dense_converged);
       j.field("scale", o.result.scale);
       j.field("dropped_non_finite", o.dropped_non_finite);

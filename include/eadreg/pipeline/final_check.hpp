@@ -44,6 +44,11 @@ inline DenseVerifierOptions scaled_check(const PipelineOptions& options, double 
   check.symmetry.max_tilt_deg = options.coarse.upright.max_tilt_deg;
   check.symmetry.metres_per_unit = scale;
   check.weak_axis.threads = options.threads;
+  check.collapse.min_shift_m /= scale;
+  check.collapse.step_m /= scale;
+  check.collapse.max_shift_m /= scale;
+  check.collapse.threads = options.threads;
+  check.collapse.metres_per_unit = scale;
   check.weak_axis.metres_per_unit = scale;
   return check;
 }
@@ -103,6 +108,7 @@ inline void record(RegistrationResult& r, const DenseAnswer& a) {
   r.target_structure_share = a.icp.target_structure_share;
   r.weak_direction_support = a.check.weak_direction_support;
   r.symmetry_margin = a.check.symmetry_margin;
+  r.collapse_ratio = a.check.collapse_ratio;
   r.mirror_gain = a.check.mirror_gain;
   r.message = a.check.message;
   switch (a.check.verdict) {

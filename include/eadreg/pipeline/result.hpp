@@ -73,6 +73,7 @@ struct RegistrationResult {
   double structure_ratio = 0.0;    ///< the same, counting only targets off the ground (walls, poles, cars)
   double target_structure_share = 0.0;  ///< share of the target's refinement points off the ground (the bar's scale)
   double symmetry_margin = 0.0;    ///< SymmetryCheckResult::margin of the final answer (1: no alternative counted)
+  double collapse_ratio = 0.0;     ///< CollapseCheckResult::ratio of the final answer (0 when the check did not run)
   double mirror_gain = 0.0;        ///< MirrorCheckResult::gain of the final answer (0 when the check did not run)
   int dense_iterations = 0;        ///< of the dense refinement, every round and restart (0 without one)
   bool dense_converged = false;    ///< its last round converged (PointToPlaneIcpResult::converged)

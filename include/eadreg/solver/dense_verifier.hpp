@@ -14,6 +14,7 @@
 #include "eadreg/core/error.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/search/kdtree.hpp"
+#include "eadreg/solver/collapse_check.hpp"
 #include "eadreg/solver/mirror_check.hpp"
 #include "eadreg/solver/point_to_plane_icp.hpp"
 #include "eadreg/solver/support.hpp"
@@ -35,6 +36,7 @@ struct DenseVerifierOptions {
   /// must hold the answer; disabled, the pipeline reports their answers `degenerate`.
   WeakAxisCheckOptions weak_axis{};
   SymmetryCheckOptions symmetry{};  ///< better supported than its 90/180-degree turns
+  CollapseCheckOptions collapse{};  ///< a peak of support along the street, not a plateau
   MirrorCheckOptions mirror{};      ///< last: better supported than its mirror image (scored as `symmetry` scores)
 };
 
@@ -51,6 +53,7 @@ struct DenseCheck {
   DenseVerdict verdict = DenseVerdict::ok;
   double weak_direction_support = 0.0;  ///< always measured
   double symmetry_margin = 0.0;         ///< SymmetryCheckResult::margin; 0 when the symmetry check did not run
+  double collapse_ratio = 0.0;          ///< CollapseCheckResult::ratio; 0 when the collapse check did not run
   double mirror_gain = 0.0;             ///< MirrorCheckResult::gain; 0 when the mirror check did not run
   std::string message;                  ///< why not ok
   /// SymmetryCheckResult::better_nearby's pose, when there was one: where the
@@ -68,6 +71,7 @@ struct DenseVerifier {
       throw invalid_argument("DenseVerifier: min_structure_of_target_share must be >= 0");
     }
     WeakAxisCheck{options.weak_axis}.validate();
+    CollapseCheck{options.collapse}.validate();
     MirrorCheck{options.mirror}.validate();
   }
 
@@ -115,9 +119,10 @@ struct DenseVerifier {
   }
 
  private:
-  /// The last two checks of an answer that passed the others: better
-  /// supported than its symmetric alternatives, then than its mirror image
-  /// (which reuses the symmetry check's support of the answer when it ran).
+  /// The last three checks of an answer that passed the others: better
+  /// supported than its symmetric alternatives, than its far shifts along
+  /// the street, then than its mirror image (which reuses the symmetry
+  /// check's support of the answer when it ran).
   void check_alternatives(DenseCheck& c, const Transform& T_target_source, const Points3f& source,
                           const KdTree3f& target_tree, const Points3f& target_normals) const {
     const SymmetryCheck symmetric{options.symmetry};
@@ -129,6 +134,15 @@ struct DenseVerifier {
     if (!symmetry.ok) {
       c.verdict = DenseVerdict::ambiguous;
       c.message = symmetry.message;
+      return;
+    }
+    const CollapseCheckResult collapse =
+        CollapseCheck{options.collapse}.check(source, T_target_source, target_tree, target_normals, symmetric,
+                                              c.weak_direction_support);
+    c.collapse_ratio = collapse.ratio;
+    if (!collapse.ok) {
+      c.verdict = DenseVerdict::ambiguous;
+      c.message = collapse.message;
       return;
     }
     const std::optional<double> answer_support =

@@ -203,13 +203,7 @@ class SymmetryCheck {
           support(sample, T_target_source, target_tree, target_normals, up, options.street_max_normal_vertical);
     }
     if (!shift_lengths.empty()) {
-      double weight_a = 0.0, weight_b = 0.0;  // how much the normals constrain each wall axis
-      for (Eigen::Index j = 0; j < target_normals.cols(); ++j) {
-        const Eigen::Vector3d n = target_normals.col(j).cast<double>();
-        weight_a += n.dot(wall_a) * n.dot(wall_a);
-        weight_b += n.dot(wall_b) * n.dot(wall_b);
-      }
-      const Eigen::Vector3d axis = weight_a < weight_b ? wall_a : wall_b;
+      const Eigen::Vector3d axis = less_constrained(target_normals, wall_a, wall_b);
       for (double d : shift_lengths) {
         for (double sign : {1.0, -1.0}) {
           shifts.push_back({(sign > 0 ? "+" : "-") + std::to_string(options.metres_per_unit * d).substr(0, 4) +
@@ -299,6 +293,61 @@ class SymmetryCheck {
     return result;
   }
 
+  /// Of two wall axes, the one the normals constrain less (along the street or corridor).
+  static Eigen::Vector3d less_constrained(const Points3f& normals, const Eigen::Vector3d& wall_a, const Eigen::Vector3d& wall_b) {
+    double weight_a = 0.0, weight_b = 0.0;
+    for (Eigen::Index j = 0; j < normals.cols(); ++j) {
+      const Eigen::Vector3d n = normals.col(j).cast<double>();
+      weight_a += n.dot(wall_a) * n.dot(wall_a);
+      weight_b += n.dot(wall_b) * n.dot(wall_b);
+    }
+    return weight_a < weight_b ? wall_a : wall_b;
+  }
+
+  /// Largest principal standard deviation of the cloud in the plane normal to `up`.
+  static double horizontal_std(const Points3f& cloud, const Eigen::Vector3d& up) {
+    const Eigen::Vector3d e1 = up.unitOrthogonal(), e2 = up.cross(e1);
+    const Eigen::Vector3d mean = cloud.cast<double>().rowwise().mean();
+    Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+    for (Eigen::Index j = 0; j < cloud.cols(); ++j) {
+      const Eigen::Vector3d d = cloud.col(j).cast<double>() - mean;
+      const Eigen::Vector2d h(d.dot(e1), d.dot(e2));
+      cov += h * h.transpose();
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov / static_cast<double>(std::max<Eigen::Index>(1, cloud.cols())));
+    return std::sqrt(std::max(0.0, eig.eigenvalues()(1)));
+  }
+
+  /// The vertical (the principal normal direction nearest z: floor and
+  /// ceiling, or the ground) and the wall normals (the Manhattan orientation
+  /// of the other normals, an angle-quadrupled mean).
+  static void dominant_axes(const Points3f& normals, Eigen::Vector3d& up, Eigen::Vector3d& wall_a, Eigen::Vector3d& wall_b) {
+    Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+    for (Eigen::Index j = 0; j < normals.cols(); ++j) {
+      const Eigen::Vector3d n = normals.col(j).cast<double>();
+      scatter += n * n.transpose();
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(scatter);
+    int best = 2;
+    for (int k = 0; k < 3; ++k) {
+      if (std::abs(eig.eigenvectors()(2, k)) > std::abs(eig.eigenvectors()(2, best))) best = k;
+    }
+    up = eig.eigenvectors().col(best).normalized();
+    if (up.z() < 0.0) up = -up;
+    const Eigen::Vector3d e1 = up.unitOrthogonal(), e2 = up.cross(e1);
+    double c4 = 0.0, s4 = 0.0;
+    for (Eigen::Index j = 0; j < normals.cols(); ++j) {
+      const Eigen::Vector3d n = normals.col(j).cast<double>();
+      const double x = n.dot(e1), y = n.dot(e2), w = x * x + y * y;
+      if (w < 0.8) continue;  // walls only (normals within ~27 degrees of horizontal)
+      const double theta = std::atan2(y, x);
+      c4 += w * std::cos(4.0 * theta);
+      s4 += w * std::sin(4.0 * theta);
+    }
+    const double phi = 0.25 * std::atan2(s4, c4);
+    wall_a = std::cos(phi) * e1 + std::sin(phi) * e2;
+    wall_b = up.cross(wall_a);
+  }
  private:
   void validate() const {
     const SymmetryCheckOptions& o = options;
@@ -337,53 +386,11 @@ class SymmetryCheck {
     }
   }
 
-  /// Largest principal standard deviation of the cloud in the plane normal to `up`.
-  static double horizontal_std(const Points3f& cloud, const Eigen::Vector3d& up) {
-    const Eigen::Vector3d e1 = up.unitOrthogonal(), e2 = up.cross(e1);
-    const Eigen::Vector3d mean = cloud.cast<double>().rowwise().mean();
-    Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
-    for (Eigen::Index j = 0; j < cloud.cols(); ++j) {
-      const Eigen::Vector3d d = cloud.col(j).cast<double>() - mean;
-      const Eigen::Vector2d h(d.dot(e1), d.dot(e2));
-      cov += h * h.transpose();
-    }
-    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov / static_cast<double>(std::max<Eigen::Index>(1, cloud.cols())));
-    return std::sqrt(std::max(0.0, eig.eigenvalues()(1)));
-  }
-
   bool same_pose(const Transform& a, const Transform& b) const {
     const Eigen::Matrix3d dR = a.topLeftCorner<3, 3>().transpose() * b.topLeftCorner<3, 3>();
     const double angle = detail::arccos_angle_deg(dR);
     const double shift = (a.topRightCorner<3, 1>() - b.topRightCorner<3, 1>()).norm();
     return angle < options.same_rotation_deg && shift < options.same_translation_m;
-  }
-
-  static void dominant_axes(const Points3f& normals, Eigen::Vector3d& up, Eigen::Vector3d& wall_a, Eigen::Vector3d& wall_b) {
-    Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
-    for (Eigen::Index j = 0; j < normals.cols(); ++j) {
-      const Eigen::Vector3d n = normals.col(j).cast<double>();
-      scatter += n * n.transpose();
-    }
-    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(scatter);
-    int best = 2;
-    for (int k = 0; k < 3; ++k) {
-      if (std::abs(eig.eigenvectors()(2, k)) > std::abs(eig.eigenvectors()(2, best))) best = k;
-    }
-    up = eig.eigenvectors().col(best).normalized();
-    if (up.z() < 0.0) up = -up;
-    const Eigen::Vector3d e1 = up.unitOrthogonal(), e2 = up.cross(e1);
-    double c4 = 0.0, s4 = 0.0;
-    for (Eigen::Index j = 0; j < normals.cols(); ++j) {
-      const Eigen::Vector3d n = normals.col(j).cast<double>();
-      const double x = n.dot(e1), y = n.dot(e2), w = x * x + y * y;
-      if (w < 0.8) continue;  // walls only (normals within ~27 degrees of horizontal)
-      const double theta = std::atan2(y, x);
-      c4 += w * std::cos(4.0 * theta);
-      s4 += w * std::sin(4.0 * theta);
-    }
-    const double phi = 0.25 * std::atan2(s4, c4);
-    wall_a = std::cos(phi) * e1 + std::sin(phi) * e2;
-    wall_b = up.cross(wall_a);
   }
 };
 
