@@ -19,19 +19,9 @@
 #include "npy.hpp"
 #include "output_file.hpp"
 #include "progress.hpp"
+#include "turn.hpp"
 
 namespace eadreg::cli {
-
-/// Rotation about the sensor origin: yaw uniform in [-yaw, yaw], roll and
-/// pitch uniform in [-tilt, tilt] (degrees).
-inline Eigen::Matrix3d random_sensor_rotation(std::mt19937_64& rng, double yaw_deg, double tilt_deg) {
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  const double d2r = eadreg::detail::kPi / 180.0;
-  const double yaw = u(rng) * yaw_deg * d2r, roll = u(rng) * tilt_deg * d2r, pitch = u(rng) * tilt_deg * d2r;
-  return (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()) *
-          Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitX()))
-      .toRotationMatrix();
-}
 
 inline void write_level(const std::string& dir, const std::string& side, const std::string& level, const LevelFeatures& f) {
   write_npy_columns(dir + "/" + side + "_" + level + "_xyz.npy", f.points);

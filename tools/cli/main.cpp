@@ -22,6 +22,7 @@
 #include "odometry.hpp"
 #include "output_file.hpp"
 #include "progress.hpp"
+#include "turn.hpp"
 #include "view.hpp"
 
 namespace {
@@ -37,6 +38,8 @@ const char* kEvalUsage =
     "  eadreg eval (--kitti ROOT --seq SS [--interval 10] | --pairs FILE --scans DIR)\n"
     "              [--weights F] [--threads N] [--limit N (0: all pairs)] [--json OUT] [pipeline options]\n"
     "              [--success-rte M (2)] [--success-rre DEG (5): a pair succeeds below both]\n"
+    "              [--turn-yaw DEG [--turn-tilt DEG] [--turn-seed S (0)]: each source turned about its sensor\n"
+    "               by a random yaw in +-DEG (roll and pitch in +-DEG), its ground truth with it]\n"
     "              (a pair whose scans cannot be read is reported and skipped; exit 1 at the end if any was)\n";
 const char* kDumpUsage =
     "  eadreg dump (--kitti ROOT --seq SS [--interval 10] | --pairs FILE --scans DIR) --out DIR\n"
@@ -177,7 +180,7 @@ struct EvalOutcome {
 };
 
 int cmd_eval(const std::vector<std::string>& argv) {
-  const Args args(argv, with(eadreg::cli::pipeline_valued_options(), {"kitti", "seq", "interval", "pairs", "scans", "json", "limit", "success-rte", "success-rre"}),
+  const Args args(argv, with(eadreg::cli::pipeline_valued_options(), {"kitti", "seq", "interval", "pairs", "scans", "json", "limit", "success-rte", "success-rre", "turn-yaw", "turn-tilt", "turn-seed"}),
                   eadreg::cli::pipeline_flags());
   if (!args.positional().empty()) throw usage_error("eval takes no positional argument, found '" + args.positional()[0] + "'");
   // Options first, then the output, then the model and the pair list.
@@ -192,17 +195,20 @@ int cmd_eval(const std::vector<std::string>& argv) {
   eadreg::cli::check_pipeline_options(pipeline);
   std::vector<eadreg::cli::PairJob> jobs = eadreg::cli::pair_jobs(args);
   if (limit > 0 && jobs.size() > limit) jobs.resize(limit);
+  const std::vector<eadreg::Transform> source_turns = eadreg::cli::SourceTurns(args).turn_all(jobs);
 
   std::vector<EvalOutcome> outcomes;
   std::vector<eadreg::PairMetrics> metrics;  // of the registered pairs
   std::map<std::string, std::vector<double>> stage_ms;
   eadreg::cli::Progress progress(jobs.size());
-  for (const auto& job : jobs) {
+  for (std::size_t i = 0; i < jobs.size(); ++i) {
+    const eadreg::cli::PairJob& job = jobs[i];
     EvalOutcome o;
     // A pair that cannot be read or registered is recorded, not fatal.
     try {
       if (!job.error.empty()) throw eadreg::io_error(job.error);
-      const auto source = eadreg::cli::read_scan(job.source_path, args);
+      auto source = eadreg::cli::read_scan(job.source_path, args);
+      eadreg::cli::SourceTurns::turn_points(source_turns[i], source.xyz);
       const auto target = eadreg::cli::read_scan(job.target_path, args);
       o.dropped_non_finite = source.dropped_non_finite + target.dropped_non_finite;
       o.result = pipeline.register_pair(source.xyz, target.xyz);

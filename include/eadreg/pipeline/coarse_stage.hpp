@@ -75,6 +75,16 @@ SuperpointMasks superpoint_masks(const OutlierFilter& outlier_filter, const Clou
   return m;
 }
 
+/// Whether the outlier filter left enough superpoints (r's counts, from
+/// SuperpointMasks::record) for K = coarse_k; else r is too_few_points.
+inline bool enough_kept(RegistrationResult& r, int coarse_k) {
+  if (r.source_kept >= 3 && r.target_kept >= coarse_k) return true;
+  r.status = Status::too_few_points;
+  r.message = "the outlier filter kept " + std::to_string(r.source_kept) + " source and " + std::to_string(r.target_kept) +
+              " target superpoints";
+  return false;
+}
+
 /// The coarse stage's answers with K candidates, best supported first;
 /// none, with the status and message why, when it found no answer.
 struct CoarseAnswers {

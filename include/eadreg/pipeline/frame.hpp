@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "eadreg/core/error.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/correspondence/features.hpp"
 #include "eadreg/features/degeneracy.hpp"
@@ -82,5 +83,16 @@ struct Frame {
   /// Distinct points after the voxel grid.
   Eigen::Index points() const { return features.voxels; }
 };
+
+/// Throws invalid_argument naming `what` unless `f` was described by a
+/// pipeline with this seed and these level sizes, at a scale above 0.
+inline void require_described(const Frame& f, const std::string& what, std::uint64_t seed,
+                              const std::vector<std::size_t>& level_sizes) {
+  if (f.empty()) throw invalid_argument(what + " is empty; make it with Pipeline::describe_frame");
+  if (f.seed != seed || f.level_sizes != level_sizes) {
+    throw invalid_argument(what + " was described by a pipeline with another seed or other levels");
+  }
+  if (!(f.scale() > 0.0)) throw invalid_argument(what + " has a scale of " + std::to_string(f.scale()) + "; expected > 0");
+}
 
 }  // namespace eadreg

@@ -9,6 +9,7 @@
 #include "eadreg/diffusion/autoregressive_refiner.hpp"
 #include "eadreg/features/degeneracy.hpp"
 #include "eadreg/features/ground.hpp"
+#include "eadreg/features/yaw_profile.hpp"
 #include "eadreg/features/normals.hpp"
 #include "eadreg/features/voxel_normals.hpp"
 #include "eadreg/solver/dense_verifier.hpp"
@@ -52,6 +53,21 @@ struct InputOptions {
   /// that passed every final check (docs/robustness.md). 0 disables.
   double min_scene_std_m = 6.0;
   SceneScaleOptions scale{};
+};
+
+/// The heading search before the global stages (pipeline/heading_search.hpp).
+struct HeadingSearchOptions {
+  bool enabled = true;
+  /// Headings tried first, best agreeing first (the local maxima of the yaw
+  /// profiles' agreement), until one passes the final check.
+  int estimated_headings = 2;
+  /// Then the source as given, when no estimated heading was within
+  /// as_given_within_deg of 0 (taken as 0: the learned stages were trained
+  /// on sources turned by up to +-30 degrees).
+  bool then_as_given = true;
+  double as_given_within_deg = 30.0;
+  double min_separation_deg = 30.0;  ///< headings closer than this to one tried are not tried
+  YawProfileOptions profile{};       ///< in the clouds' units (after the scene scale)
 };
 
 /// The GMM stage (eq. 1-2) and the ground mask after it.
@@ -138,6 +154,7 @@ struct PipelineOptions {
   /// (LearnedDescriptor::detector_sigma_power). Refused for FPFH models.
   std::optional<float> detector_sigma_power;
   InputOptions input{};
+  HeadingSearchOptions heading{};
   GmmStageOptions gmm{};
   CoarseStageOptions coarse{};
   FineStageOptions fine{};

@@ -26,6 +26,7 @@
 #include "eadreg/pipeline/describe.hpp"
 #include "eadreg/pipeline/final_check.hpp"
 #include "eadreg/pipeline/fine_stage.hpp"
+#include "eadreg/pipeline/heading_search.hpp"
 #include "eadreg/pipeline/frame.hpp"
 #include "eadreg/pipeline/input.hpp"
 #include "eadreg/pipeline/local_frame.hpp"
@@ -215,13 +216,7 @@ class Pipeline {
     f.normals_ready = true;
   }
 
-  void require_frame(const Frame& f, const std::string& what) const {
-    if (f.empty()) throw invalid_argument(what + " is empty; make it with Pipeline::describe_frame");
-    if (f.seed != options.seed || f.level_sizes != detector.sizes) {
-      throw invalid_argument(what + " was described by a pipeline with another seed or other levels");
-    }
-    if (!(f.scale() > 0.0)) throw invalid_argument(what + " has a scale of " + std::to_string(f.scale()) + "; expected > 0");
-  }
+  void require_frame(const Frame& f, const std::string& what) const { require_described(f, what, options.seed, detector.sizes); }
 
   /// register_frames in the frames' local coordinates (pipeline/local_frame.hpp), then back.
   RegistrationResult register_frames_impl(Frame& source, Frame& target, const Transform* guess) const {
@@ -253,38 +248,43 @@ class Pipeline {
     ensure_levels(target_frame);
     r.stage_times.push_back({"detector", src.detector_ms + tgt.detector_ms});
     r.stage_times.push_back({"descriptor", src.descriptor_ms + tgt.descriptor_ms});
-
-    // Coarse stage: GMM purification (eq. 1-2), predictor (eq. 3-8), solver (eq. 9).
-    double gmm_ms = 0.0;
-    SuperpointMasks masks;
-    {
-      const StageTimer timer(gmm_ms);
-      masks = superpoint_masks(outlier_filter, src, tgt, descriptor.normals, options);
-      masks.record(r);
-    }
-    r.stage_times.push_back({"gmm_filter", gmm_ms});
-    const int coarse_k = options.coarse.k > 0 ? options.coarse.k : model_->hyper().coarse_k;
-    if (r.source_kept < 3 || r.target_kept < coarse_k) {
-      r.status = Status::too_few_points;
-      r.message = "the outlier filter kept " + std::to_string(r.source_kept) + " source and " +
-                  std::to_string(r.target_kept) + " target superpoints";
-      return finish(r, start);
-    }
     StageTimes times;
     if (options.dense.enabled) {
       // Once per target frame: every coarse answer tried refines against the same target.
       const StageTimer timer(times.dense_ms);
       ensure_normals(target_frame);
     }
-    // With the model's K; when no answer passes the final check, with retry_k.
-    RegistrationResult best = best_of(coarse_ks(options.coarse, coarse_k, r.target_kept), [&](int k, int) {
-      return match_and_refine(r, src, tgt, masks, k, times);
+    // The source turned towards the target (pipeline/heading_search.hpp).
+    std::vector<double> headings;
+    { const StageTimer timer(times.heading_ms); headings = source_headings(src.dense, tgt.dense, options.heading); }
+    RegistrationResult best = best_of(headings, [&](double yaw, int) {
+      if (yaw == 0.0) return global_answer(r, src, tgt, times);
+      CloudFeatures turned;
+      { const StageTimer timer(times.heading_ms); turned = turned_source(src, yaw, detector, descriptor, options); }
+      return turned_back(global_answer(r, turned, tgt, times), yaw);
     });
-    best.stage_times.push_back({"coarse", times.coarse_ms});
-    best.stage_times.push_back({"fine", times.fine_ms});
-    best.stage_times.push_back({options.dense.enabled ? "dense_refine" : "verify", times.dense_ms});
+    times.append_to(best.stage_times, options.dense.enabled);
     flag_unchecked_weak_normals(best, src, tgt, options);
     return finish(best, start);
+  }
+
+  /// The global stages for one heading of the source: GMM purification
+  /// (eq. 1-2), then the coarse stage with the model's K and, when no answer
+  /// passes the final check, with retry_k.
+  RegistrationResult global_answer(const RegistrationResult& r, const CloudFeatures& src, const CloudFeatures& tgt,
+                                   StageTimes& times) const {
+    RegistrationResult base = r;
+    SuperpointMasks masks;
+    {
+      const StageTimer timer(times.gmm_ms);
+      masks = superpoint_masks(outlier_filter, src, tgt, descriptor.normals, options);
+      masks.record(base);
+    }
+    const int coarse_k = options.coarse.k > 0 ? options.coarse.k : model_->hyper().coarse_k;
+    if (!enough_kept(base, coarse_k)) return base;
+    return best_of(coarse_ks(options.coarse, coarse_k, base.target_kept), [&](int k, int) {
+      return match_and_refine(base, src, tgt, masks, k, times);
+    });
   }
 
   /// The prior path: the dense refinement (or, without it, the fine stage)

@@ -1,0 +1,99 @@
+#pragma once
+// The heading search: the source turned towards the target before the
+// global stages. Not part of the paper. The learned backbone and the
+// correspondence networks were trained on sources turned by up to +-30
+// degrees, so a source seen from another direction (a loop closure driven
+// the other way) gets no right correspondences as it is. Its heading
+// relative to the target is estimated from the two scans' yaw profiles
+// (features/yaw_profile.hpp); the source is turned by it, described again,
+// registered, and the answer turned back. Headings are tried in order until
+// one passes the final check (docs/pipeline.md).
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "eadreg/core/error.hpp"
+#include "eadreg/core/types.hpp"
+#include "eadreg/features/yaw_profile.hpp"
+#include "eadreg/pipeline/describe.hpp"
+#include "eadreg/pipeline/frame.hpp"
+#include "eadreg/pipeline/options.hpp"
+#include "eadreg/pipeline/preprocess.hpp"
+#include "eadreg/pipeline/result.hpp"
+
+namespace eadreg {
+
+/// The headings (radians, counter-clockwise about the source's z) to turn
+/// the source by, in the order tried: the `estimated_headings` best local
+/// maxima of yaw_agreement(), each within as_given_within_deg of 0 taken as
+/// 0, none within min_separation_deg of one before; then 0 (the source as
+/// given) when `then_as_given` and it is not in the list yet.
+inline std::vector<double> source_headings(const Points3f& source, const Points3f& target, const HeadingSearchOptions& o) {
+  if (!o.enabled) return {0.0};
+  const std::vector<double> agreement = yaw_agreement(yaw_profile(source, o.profile), yaw_profile(target, o.profile));
+  const auto sectors = static_cast<int>(agreement.size());
+  std::vector<std::pair<double, int>> peaks;  // (-agreement, sector): best first, ties by sector
+  for (int k = 0; k < sectors; ++k) {
+    const double a = agreement[static_cast<std::size_t>(k)];
+    if (a >= agreement[static_cast<std::size_t>((k + sectors - 1) % sectors)] &&
+        a >= agreement[static_cast<std::size_t>((k + 1) % sectors)]) {
+      peaks.emplace_back(-a, k);
+    }
+  }
+  std::sort(peaks.begin(), peaks.end());
+  constexpr double pi = 3.14159265358979323846;
+  const auto separated = [&](const std::vector<double>& list, double yaw) {
+    return std::none_of(list.begin(), list.end(), [&](double y) {
+      return std::abs(std::remainder(y - yaw, 2.0 * pi)) < o.min_separation_deg * pi / 180.0;
+    });
+  };
+  std::vector<double> headings;
+  for (const auto& peak : peaks) {
+    if (static_cast<int>(headings.size()) >= o.estimated_headings) break;
+    double yaw = std::remainder(2.0 * pi * peak.second / sectors, 2.0 * pi);
+    if (std::abs(yaw) <= o.as_given_within_deg * pi / 180.0) yaw = 0.0;
+    if (separated(headings, yaw)) headings.push_back(yaw);
+  }
+  if (o.then_as_given && separated(headings, 0.0)) headings.push_back(0.0);
+  if (headings.empty()) headings.push_back(0.0);
+  return headings;
+}
+
+/// R_z(yaw) as a transform.
+inline Transform heading_turn(double yaw) {
+  Transform T = Transform::Identity();
+  T.topLeftCorner<3, 3>() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  return T;
+}
+
+/// The described source turned by `yaw` about its z axis: its dense points
+/// turned (not sampled again), a new tree, and superpoints and descriptors
+/// computed on the turned cloud.
+template <class Detector, class Descriptor>
+CloudFeatures turned_source(const CloudFeatures& src, double yaw, const Detector& detector, const Descriptor& descriptor,
+                            const PipelineOptions& options) {
+  const Eigen::Matrix3d R = heading_turn(yaw).topLeftCorner<3, 3>();
+  CloudFeatures f;
+  f.scale = src.scale;
+  f.voxels = src.voxels;
+  f.degeneracy = src.degeneracy;
+  f.degeneracy.weakest_direction = R * src.degeneracy.weakest_direction;
+  f.scene_too_small = src.scene_too_small;
+  f.dense_tree = spatially_ordered_tree(R.cast<float>() * src.dense);
+  f.dense = f.dense_tree->points();
+  describe_levels(f, detector, descriptor, options);
+  return f;
+}
+
+/// A result for the source turned by `yaw`, for the source as given.
+inline RegistrationResult turned_back(RegistrationResult r, double yaw) {
+  const Transform turn = heading_turn(yaw);
+  r.T_target_source = r.T_target_source * turn;
+  r.T_coarse = r.T_coarse * turn;
+  for (Transform& T : r.T_fine_steps) T = T * turn;
+  return r;
+}
+
+}  // namespace eadreg
