@@ -919,7 +919,7 @@ TEST_CASE("scale: KITTI-like scans scaled by 0.1 are registered at their own sca
   CHECK(refused.stage_times.empty());  // refused before any stage
   CHECK_THAT(eadreg::align(pair.source.xyz, target, options).message, Catch::StartsWith("the target spans"));
   options.pipeline.input.min_scene_std_m = -1.0;
-  CHECK_THROWS_WITH(eadreg::align(source, target, options), Catch::Contains("min_scene_std_m must be >= 0"));
+  CHECK_THROWS_WITH(eadreg::align(source, target, options), Catch::Contains("input.min_scene_std_m must be a number in [0, 1000], found -1"));
 }
 
 TEST_CASE("scale: frames of one sequence share a scale; bad scales throw", "[scale]") {

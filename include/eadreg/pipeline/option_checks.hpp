@@ -1,74 +1,54 @@
 #pragma once
 // Checks of PipelineOptions before any input is read, so that no stage
 // fails half way through a pair: every unusable setting throws
-// invalid_argument naming the option.
+// invalid_argument naming the option. Per-option ranges come from the
+// option table (pipeline/option_table.hpp); the checks here are those a
+// range cannot state.
 #include <cmath>
 #include <cstddef>
 #include <string>
 #include <vector>
 
 #include "eadreg/core/error.hpp"
-#include "eadreg/features/learned_backbone.hpp"
 #include "eadreg/features/normals.hpp"
 #include "eadreg/features/voxel_normals.hpp"
+#include "eadreg/pipeline/option_table.hpp"
 #include "eadreg/pipeline/options.hpp"
 #include "eadreg/solver/dense_verifier.hpp"
-#include "eadreg/solver/upright_prior.hpp"
 
 namespace eadreg {
 namespace detail {
 
-/// The thread count and the descriptor's settings. `descriptor_name` is the
-/// descriptor policy's type_name; `weights_detector` whether it has a
-/// sigma-weighted detector (detector_sigma_power).
-inline void check_descriptor_options(const PipelineOptions& options, const char* descriptor_name, bool weights_detector) {
-  if (options.threads < 1) throw invalid_argument("Pipeline: threads must be >= 1, got " + std::to_string(options.threads));
-  if (options.descriptor_radii.empty()) throw invalid_argument("Pipeline: descriptor_radii is empty");
-  if (options.detector_sigma_power) {
-    if (!weights_detector) {
-      throw invalid_argument(std::string("Pipeline: detector_sigma_power weights a learned detector; the '") +
-                             descriptor_name + "' descriptor has none");
+/// The range of every option of the table (pipeline/option_table.hpp).
+inline void check_option_ranges(const PipelineOptions& options) {
+  for (const OptionSpec& spec : pipeline_option_table()) {
+    const OptionValue value = spec.get(options);
+    if (!accepts(spec, value)) {
+      throw invalid_argument("Pipeline: " + spec.name + " must be " + expected_text(spec) + ", found " + value_text(value));
     }
-    LearnedDescriptor::require_valid_sigma_power(*options.detector_sigma_power, "Pipeline: detector_sigma_power");
-  }
-  for (float radius : options.descriptor_radii) {
-    if (!(radius > 0.0f)) throw invalid_argument("Pipeline: descriptor radii must be > 0");
   }
 }
 
-/// The GMM, coarse and fine stages' settings.
-inline void check_stage_options(const PipelineOptions& options) {
-  if (options.coarse.k < 0 || options.fine.k < 0 || options.fine.sampling_steps < 0) {
-    throw invalid_argument("Pipeline: K and S must be >= 0 (0 = the model's)");
+/// What the ranges cannot say: `descriptor_name` is the descriptor policy's
+/// type_name; `weights_detector` whether it has a sigma-weighted detector.
+inline void check_descriptor_options(const PipelineOptions& options, const char* descriptor_name, bool weights_detector) {
+  if (options.detector_sigma_power && !weights_detector) {
+    throw invalid_argument(std::string("Pipeline: detector_sigma_power weights a learned detector; the '") +
+                           descriptor_name + "' descriptor has none");
   }
-  if (options.fine.final_solve.iterations < 0 || !(options.fine.final_solve.scale > 0.0) ||
-      !std::isfinite(options.fine.final_solve.scale)) {
-    throw invalid_argument("Pipeline: fine.final_solve needs iterations >= 0 and a finite scale > 0");
-  }
-  if (options.gmm.components < 1) throw invalid_argument("Pipeline: J must be >= 1");
-  if (options.coarse.cliques < 1) throw invalid_argument("Pipeline: coarse.cliques must be >= 1");
-  if (options.coarse.hypotheses < 1) throw invalid_argument("Pipeline: coarse.hypotheses must be >= 1");
-  if (!(options.coarse.support_gate_m > 0.0)) throw invalid_argument("Pipeline: coarse.support_gate_m must be > 0");
-  if (options.coarse.retry_k < 0) throw invalid_argument("Pipeline: coarse.retry_k must be >= 0");
-  require_valid(options.coarse.upright, "Pipeline: coarse.upright");
 }
 
-/// The dense refinement's settings and its final check's.
+/// The dense refinement's structured settings and its final check's.
 inline void check_dense_options(const DenseStageOptions& dense) {
   DenseVerifier{dense.check}.validate();
   require_valid_neighbourhood(dense.normals.neighbourhood, "Pipeline: dense.normals");
   if (dense.normal_method == RefinementNormals::voxel_moments) {
     require_valid(dense.voxel_normals, "Pipeline: dense.voxel_normals");
   }
-  if (dense.local_minimum_restarts < 0) throw invalid_argument("Pipeline: dense.local_minimum_restarts must be >= 0");
-  if (dense.unconverged_rounds < 0) throw invalid_argument("Pipeline: dense.unconverged_rounds must be >= 0");
 }
 
-/// The input checks' settings and the scene scale's.
-inline void check_input_options(const InputOptions& input) {
-  if (!(input.recentre_beyond_m >= 0.0)) throw invalid_argument("Pipeline: input.recentre_beyond_m must be >= 0");
-  if (!(input.min_scene_std_m >= 0.0)) throw invalid_argument("Pipeline: input.min_scene_std_m must be >= 0");
-  const SceneScaleOptions& sc = input.scale;
+/// The scene scale's settings that are not in the table (open bounds).
+inline void check_scene_scale(const SceneScaleOptions& sc) {
   if (!(sc.fixed > 0.0 && std::isfinite(sc.fixed))) throw invalid_argument("Pipeline: input.scale.fixed must be finite and > 0");
   if (!(sc.min_scale > 0.0 && sc.min_scale <= 1.0)) throw invalid_argument("Pipeline: input.scale.min_scale must be in (0, 1]");
   if (!(sc.reference_std_m > 0.0 && std::isfinite(sc.reference_std_m))) {
@@ -91,10 +71,10 @@ struct LevelDemand {
 /// Throws invalid_argument for unusable PipelineOptions (the descriptor
 /// arguments as detail::check_descriptor_options takes them).
 inline void validate_pipeline_options(const PipelineOptions& options, const char* descriptor_name, bool weights_detector) {
+  detail::check_option_ranges(options);
   detail::check_descriptor_options(options, descriptor_name, weights_detector);
-  detail::check_stage_options(options);
   detail::check_dense_options(options.dense);
-  detail::check_input_options(options.input);
+  detail::check_scene_scale(options.input.scale);
 }
 
 /// Throws invalid_argument when the levels the detector samples (`sizes`,
