@@ -94,9 +94,9 @@ expect 2 "--threads: expected an integer, found 'two'" register "$src" "$tgt" --
 expect 2 "--threads: expected a value in [1, 256], found 0" register "$src" "$tgt" --threads 0
 expect 2 "--K: expected an integer, found '8x'" register "$src" "$tgt" --K 8x
 expect 2 "register needs exactly two scans" register "$src"
-expect 2 "--levels: expected counts like 256,512,1024, found 'lots'" register "$src" "$tgt" --levels lots
-expect 2 "--levels: expected counts like 256,512,1024, found '256,,1024'" eval --pairs "$pairs" --scans "$scans" --levels 256,,1024
-expect 2 "--levels: need a coarse and at least one fine level" eval --pairs "$pairs" --scans "$scans" --levels 256
+expect 2 "--levels: expected an integer, found 'lots'" register "$src" "$tgt" --levels lots
+expect 2 "--levels: expected 2 or more integers in [1, 1000000] separated by commas, found '256,,1024' (an empty item)" eval --pairs "$pairs" --scans "$scans" --levels 256,,1024
+expect 2 "--levels: expected at least 2 values, found '256'" eval --pairs "$pairs" --scans "$scans" --levels 256
 expect 2 "--preset: expected 'kitti' (default), 'paper' or 'odometry', found 'fast'" register "$src" "$tgt" --preset fast
 expect 2 "give the pairs with --kitti ROOT" eval
 expect 2 "use either --kitti/--seq or --pairs/--scans, not both" eval --kitti "$root" --pairs "$pairs"
@@ -160,7 +160,11 @@ expect 1 "noext: the file name has no extension" register "$work/noext" "$tgt"
 EADREG_MODEL= expect 2 "EADREG_MODEL is set but empty" register "$src" "$tgt"
 expect 2 "unknown option -K (options start with two dashes: --K)" register -K 8 "$src" "$tgt"
 expect 2 "'$work/x.json' follows --json, which takes no value here" register "$src" "$tgt" --json "$work/x.json"
-expect 2 "--K: expected a value in [1, 64], found 999" register "$work/missing.bin" "$work/missing2.bin" --K 999
+expect 2 "--K: expected a value in [0, 64], found 999" register "$work/missing.bin" "$work/missing2.bin" --K 999
+# Every option is also --MEMBER.PATH (the option table); an alias and its name together are refused.
+expect 2 "--coarse.k: expected a value in [0, 64], found 999" register "$work/missing.bin" "$work/missing2.bin" --coarse.k 999
+expect 2 "--dense.enabled: expected true or false, found 'off'" register "$src" "$tgt" --dense.enabled off
+expect 2 "set the same option (coarse.k)" register "$src" "$tgt" --K 8 --coarse.k 8
 expect 2 "levels: level 0 (coarse) has 2 superpoints" register "$work/missing.bin" "$work/missing2.bin" --levels 2,2
 expect 1 "warning: --radius 100 m: FPFH gathers every point within the radius" register "$work/missing.bin" "$tgt" --radius 100
 for cmd in "" register eval dump view; do
@@ -176,6 +180,9 @@ for cmd in "" register eval dump view; do
 done
 checks=$((checks + 1))
 "$eadreg" eval --help | grep -qF -- "--limit N (0: all pairs)" || fail "eval --help does not document --limit 0"
+checks=$((checks + 1))
+"$eadreg" register --help | grep -qF -- "--fine.enabled (--only-coarse = false): the fine stage" ||
+  fail "register --help does not list the options of the table"
 # 5: write errors are reported with the OS's reason; outputs are opened first.
 checks=$((checks + 1))
 "$eadreg" register "$src" "$tgt" --only-coarse >/dev/full 2>"$work/full.err"
@@ -255,7 +262,7 @@ expect 1 "$work/plain_file/d: cannot create the directory: $work/plain_file: is 
   dump --pairs "$pairs" --scans "$scans" --out "$work/plain_file/d"
 expect 1 "$work/missing_dir/x.png: cannot open for writing: No such file or directory" \
   view "$src" "$tgt" --T "$work/gt.txt" --out "$work/missing_dir/x.png"
-expect 2 "--levels: expected counts like 256,512,1024, found '1024,1024,' (an empty item)" register "$src" "$tgt" --levels 1024,1024,
+expect 2 "--levels: expected 2 or more integers in [1, 1000000] separated by commas, found '1024,1024,' (an empty item)" register "$src" "$tgt" --levels 1024,1024,
 expect 2 "--levels: expected counts like 256,512,1024, found ',1024,1024' (an empty item)" dump --pairs "$pairs" --scans "$scans" --out "$work/d" --levels ,1024,1024
 expect 2 "option --K is given twice; give each option once" register "$src" "$tgt" --K 8 --K 9
 expect 2 "option --only-coarse is given twice; give each option once" eval --pairs "$pairs" --scans "$scans" --only-coarse --only-coarse

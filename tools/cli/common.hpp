@@ -17,6 +17,7 @@
 #include <eadreg/pipeline/presets.hpp>
 
 #include "args.hpp"
+#include "pipeline_flags.hpp"
 
 namespace eadreg::cli {
 
@@ -24,13 +25,18 @@ namespace eadreg::cli {
 /// where the format allows them (PCD), an error elsewhere.
 constexpr io::NonFinite kScanPolicy = io::NonFinite::drop_where_allowed;
 
-/// Options every registering subcommand accepts.
+/// Options every registering subcommand accepts: the option table's
+/// (pipeline_flags.hpp), the model, the preset and the scans' correction.
 inline const std::set<std::string>& pipeline_valued_options() {
-  static const std::set<std::string> o{"weights", "threads", "K", "fine-K", "steps", "clusters", "preset", "seed", "levels", "radius", "detector-sigma-power", "ground-band", "cliques", "hypotheses", "support-gate", "icp-normal-radius", "icp-normal-neighbours", "icp-normals", "icp-normal-voxel", "icp-normal-voxels", "icp-normal-min-spread", "icp-target-points", "min-consistent", "retry-K", "fine-state", "final-reweightings", "final-reweight-scale", "verify-confidence", "verify-inliers", "verify-structure", "verify-weak", "vertical-angle-correction", "min-scene-std", "scale", "max-tilt"};
+  static const std::set<std::string> o = [] {
+    std::set<std::string> valued = option_flags(true);
+    valued.insert({"weights", "preset", "vertical-angle-correction"});
+    return valued;
+  }();
   return o;
 }
 inline const std::set<std::string>& pipeline_flags() {
-  static const std::set<std::string> f{"only-coarse", "no-gmm", "no-ground-mask"};
+  static const std::set<std::string> f = option_flags(false);
   return f;
 }
 
@@ -92,15 +98,20 @@ inline float detector_sigma_power_option(const Args& args) {
 /// FPFH radii beyond this (m) take seconds to minutes per scan; a warning says so.
 constexpr double kSlowRadiusM = 5.0;
 
-/// --radius R (FPFH, m), with a warning when R makes FPFH slow.
-inline float radius_option(const Args& args) {
-  const double radius = args.real("radius", 2.0, 0.05, 100.0);
+/// Warns when an FPFH radius (m) makes FPFH slow.
+inline void warn_if_slow_radius(double radius) {
   if (radius > kSlowRadiusM) {
     std::fprintf(stderr,
                  "eadreg: warning: --radius %g m: FPFH gathers every point within the radius, which takes seconds "
                  "to minutes per scan beyond %g m (the default preset uses 2 m)\n",
                  radius, kSlowRadiusM);
   }
+}
+
+/// --radius R (FPFH, m), with a warning when R makes FPFH slow.
+inline float radius_option(const Args& args) {
+  const double radius = args.real("radius", 2.0, 0.05, 100.0);
+  warn_if_slow_radius(radius);
   return static_cast<float>(radius);
 }
 
@@ -125,6 +136,7 @@ inline std::vector<std::size_t> parse_levels(const std::string& text) {
   return levels;
 }
 
+/// The preset (--preset) with the options given on the command line.
 inline PipelineOptions pipeline_options(const Args& args, const std::string& default_preset = "kitti") {
   const std::string preset = args.get("preset", default_preset);
   PipelineOptions o;
@@ -137,73 +149,11 @@ inline PipelineOptions pipeline_options(const Args& args, const std::string& def
   } else {
     throw usage_error("--preset: expected 'kitti' (default), 'paper' or 'odometry', found '" + preset + "'");
   }
-  o.threads = static_cast<int>(args.integer("threads", 1, 1, 256));
   // Read with each scan (read_scan), checked here before any scan is read.
   if (args.has("vertical-angle-correction")) args.real("vertical-angle-correction", 0.0, -10.0, 10.0);
-  o.coarse.k = static_cast<int>(args.integer("K", 0, 1, 64));
-  o.fine.k = static_cast<int>(args.integer("fine-K", 0, 1, 64));
-  if (args.has("steps")) o.fine.sampling_steps = static_cast<int>(args.integer("steps", 0, 1, 1000));
-  o.gmm.components = static_cast<int>(args.integer("clusters", 8, 1, 256));
-  o.seed = static_cast<std::uint64_t>(args.integer("seed", 0, 0, (1LL << 62)));
-  if (args.has("levels")) o.levels = parse_levels(args.get("levels", ""));
-  if (args.has("radius")) o.descriptor_radii = {radius_option(args)};
-  if (args.has("detector-sigma-power")) o.detector_sigma_power = detector_sigma_power_option(args);
-  o.fine.enabled = !args.flag("only-coarse");
-  o.gmm.enabled = !args.flag("no-gmm");
-  if (args.flag("no-ground-mask")) o.gmm.mask_ground = false;
-  if (args.has("ground-band")) o.gmm.ground.band_m = static_cast<float>(args.real("ground-band", 1.5, 0.0, 100.0));
-  if (args.has("cliques")) o.coarse.cliques = static_cast<int>(args.integer("cliques", 12, 1, 64));
-  if (args.has("hypotheses")) o.coarse.hypotheses = static_cast<int>(args.integer("hypotheses", 3, 1, 64));
-  if (args.has("support-gate")) o.coarse.support_gate_m = args.real("support-gate", 2.0, 0.01, 100.0);
-  if (args.has("retry-K")) o.coarse.retry_k = static_cast<int>(args.integer("retry-K", 16, 0, 64));
-  if (args.has("icp-target-points")) {
-    o.dense.max_target_points = static_cast<std::size_t>(args.integer("icp-target-points", 8192, 0, 1LL << 30));
-  }
-  if (args.has("fine-state")) {
-    const std::string state = args.get("fine-state", "real");
-    if (state != "real" && state != "zero" && state != "noise") {
-      throw usage_error("--fine-state: expected real, zero or noise, found '" + state + "'");
-    }
-    o.fine.state = fine_state_from_string(state);
-  }
-  if (args.has("final-reweightings")) o.fine.final_solve.iterations = static_cast<int>(args.integer("final-reweightings", 3, 0, 100));
-  if (args.has("final-reweight-scale")) o.fine.final_solve.scale = args.real("final-reweight-scale", 0.3, 1e-3, 100.0);
-  // Thresholds of the superpoint verifier (the final check without the dense refinement).
-  SuperpointVerifierOptions& v = o.superpoint_check;
-  if (args.has("verify-confidence")) v.min_fine_confidence = args.real("verify-confidence", v.min_fine_confidence, 0.0, 1.0);
-  if (args.has("verify-inliers")) v.min_inlier_ratio = args.real("verify-inliers", v.min_inlier_ratio, 0.0, 1.0);
-  if (args.has("verify-structure")) v.min_structure_ratio = args.real("verify-structure", v.min_structure_ratio, 0.0, 1.0);
-  if (args.has("verify-weak")) v.min_weak_direction = args.real("verify-weak", v.min_weak_direction, 0.0, 1.0);
-  if (args.has("scale")) {
-    const std::string scale = args.get("scale", "auto");
-    o.input.scale.automatic = scale == "auto";
-    if (!o.input.scale.automatic) o.input.scale.fixed = args.real("scale", 1.0, 1e-3, 1e3);
-  }
-  if (args.has("min-scene-std")) o.input.min_scene_std_m = args.real("min-scene-std", o.input.min_scene_std_m, 0.0, 1000.0);
-  if (args.has("max-tilt")) o.coarse.upright.max_tilt_deg = args.real("max-tilt", o.coarse.upright.max_tilt_deg, 0.0, 180.0);
-  if (args.has("min-consistent")) o.coarse.min_consistent = static_cast<int>(args.integer("min-consistent", 4, 1, 10000));
-  if (args.has("icp-normal-radius")) {
-    o.dense.normals.neighbourhood.radius = static_cast<float>(args.real("icp-normal-radius", 3.0, 0.05, 100.0));
-  }
-  if (args.has("icp-normal-neighbours")) {
-    o.dense.normals.neighbourhood.max_neighbours =
-        static_cast<std::size_t>(args.integer("icp-normal-neighbours", 48, 3, 4096));
-  }
-  if (args.has("icp-normals")) {
-    const std::string method = args.get("icp-normals", "points");
-    if (method != "points" && method != "voxels") {
-      throw usage_error("--icp-normals: expected points or voxels, found '" + method + "'");
-    }
-    o.dense.normal_method = method == "voxels" ? RefinementNormals::voxel_moments : RefinementNormals::nearest_points;
-  }
-  VoxelNormalOptions& vn = o.dense.voxel_normals;
-  if (args.has("icp-normal-radius")) vn.radius = o.dense.normals.neighbourhood.radius;
-  if (args.has("icp-normal-voxel")) vn.voxel = static_cast<float>(args.real("icp-normal-voxel", vn.voxel, 0.05, 100.0));
-  if (args.has("icp-normal-min-spread")) {
-    vn.min_spread_ratio = static_cast<float>(args.real("icp-normal-min-spread", vn.min_spread_ratio, 0.0, 1.0));
-  }
-  if (args.has("icp-normal-voxels")) {
-    vn.neighbour_voxels = static_cast<std::size_t>(args.integer("icp-normal-voxels", static_cast<long long>(vn.neighbour_voxels), 1, 4096));
+  apply_option_flags(args, o);
+  if (args.has("radius") || args.has("descriptor_radii")) {
+    for (float radius : o.descriptor_radii) warn_if_slow_radius(radius);
   }
   return o;
 }

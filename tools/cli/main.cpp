@@ -50,37 +50,24 @@ const char* kOdometryUsage =
     "  eadreg odometry (--kitti ROOT --seq SS | --scans DIR) --out POSES.txt [--prior none|constant-velocity]\n"
     "              [--first N] [--last M (default: the last scan file)] [--skip K] [--replace FRAME:SCAN] [--max-gap N] [--deskew] [--json OUT]\n"
     "              [--weights F] [pipeline options]   (docs/odometry.md)\n";
-const char* kPipelineUsage =
-    "pipeline options: --preset kitti|paper|odometry (odometry: its default) --K n --fine-K n --steps S --clusters J --levels 1024,1024\n"
-    "                  --radius R (FPFH, m; slow beyond 5) --only-coarse --no-gmm --no-ground-mask --ground-band M\n"
-    "                  --cliques N (coarse answers found) --hypotheses N (of them refined)\n"
-    "                  --support-gate M (ranking them) --icp-normal-radius R --icp-normal-neighbours N\n"
-    "                  --icp-target-points N (refinement targets, an even stride; 0: all)\n"
-    "                  --icp-normals voxels|points (target normals: per voxel of edge\n"
-    "                  --icp-normal-voxel M pooling the --icp-normal-voxels N nearest, or per point;\n"
-    "                  --icp-normal-min-spread R: no normal where a voxel's neighbourhood is a line)\n"
-    "                  --min-consistent N --retry-K n (0: no retry) --seed S\n"
-    "                  --scale auto|S (scene scale: clouds divided by S; auto follows the smaller scene, 1 outdoors)\n"
-    "                  --min-scene-std M (refuse scenes narrower than M times the scale; 0: never)\n"
-    "                  --max-tilt DEG (drop coarse answers tilting the vertical by more; 180: keep all)\n"
-    "                  --fine-state real|zero|noise (what F_f sees as C_t; zero/noise are ablations)\n"
-    "                  --detector-sigma-power P (learned models: w = 1/(sigma^P + 1e-5) picks the superpoints; default the model's)\n"
-    "                  --final-reweightings N (3; 0: the fine stage's last solve unweighted, eq. 14)\n"
-    "                  --final-reweight-scale C (0.3: its Geman-McClure scale, in the clouds' units)\n"
-    "                  --verify-confidence C --verify-inliers R --verify-structure R --verify-weak R\n"
-    "                  (the final check without dense refinement, paper preset: docs/result.md)\n"
+const char* kPipelineUsageHead =
+    "pipeline options: --preset kitti|paper|odometry (odometry: its default), then any PipelineOptions member\n"
+    "as --MEMBER.PATH VALUE (booleans: true|false) or by its alias in parentheses; counts of 0 mean the model's:\n";
+const char* kPipelineUsageTail =
     "scans: KITTI .bin, .ply or .pcd (NaN points of a PCD are dropped and counted);\n"
     "       --vertical-angle-correction DEG raises every point by DEG degrees of elevation\n"
     "       (KITTI's recorded HDL-64E scans only: 0.205; docs/odometry.md)\n"
     "model: --weights F, else $EADREG_MODEL, else the installed or source-tree models/eadreg.eadw\n";
 
+std::string pipeline_usage() { return kPipelineUsageHead + eadreg::cli::option_flags_help() + kPipelineUsageTail; }
+
 std::string usage() {
-  return std::string("usage:\n") + kRegisterUsage + kEvalUsage + kDumpUsage + kViewUsage + kOdometryUsage + kPipelineUsage;
+  return std::string("usage:\n") + kRegisterUsage + kEvalUsage + kDumpUsage + kViewUsage + kOdometryUsage + pipeline_usage();
 }
 
 /// `eadreg CMD --help`: the command's usage on stdout, exit 0.
 int print_usage(const char* command_usage, bool pipeline) {
-  std::printf("usage:\n%s%s", command_usage, pipeline ? kPipelineUsage : "");
+  std::printf("usage:\n%s%s", command_usage, pipeline ? pipeline_usage().c_str() : "");
   return 0;
 }
 
