@@ -10,12 +10,15 @@
 #include <cstdint>
 #include <functional>
 #include <limits>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
 #include <tuple>
+#include <type_traits>
 #include <utility>
+#include <variant>
 #include <vector>
 
 #include <eadreg/core/metrics.hpp>
@@ -238,156 +241,82 @@ std::vector<py::object> sequence_option(const std::string& name, py::handle valu
   return items;
 }
 
-/// One keyword of align(): the PipelineOptions field it sets, with the
-/// ranges of the matching CLI flag (tools/cli/common.hpp).
-struct OptionSetter {
-  const char* name;
-  std::function<void(eadreg::PipelineOptions&, py::handle)> set;
-  std::function<py::object(const eadreg::PipelineOptions&)> get;
+/// One keyword of align(): an option of the table (pipeline/option_table.hpp)
+/// under its derived keyword (coarse.k: coarse_k) or a Python alias.
+struct OptionKeyword {
+  const eadreg::OptionSpec* spec = nullptr;
+  bool inverted = false;  ///< a boolean alias meaning the negation (only_coarse)
 };
 
-const std::vector<OptionSetter>& option_setters() {
-  using O = eadreg::PipelineOptions;
-  static const std::vector<OptionSetter> setters{
-      {"coarse_k", [](O& o, py::handle v) { o.coarse.k = static_cast<int>(integer_option("coarse_k", v, 0, 64)); },
-       [](const O& o) { return py::cast(o.coarse.k); }},
-      {"fine_k", [](O& o, py::handle v) { o.fine.k = static_cast<int>(integer_option("fine_k", v, 0, 64)); },
-       [](const O& o) { return py::cast(o.fine.k); }},
-      {"sampling_steps",
-       [](O& o, py::handle v) { o.fine.sampling_steps = static_cast<int>(integer_option("sampling_steps", v, 0, 1000)); },
-       [](const O& o) { return py::cast(o.fine.sampling_steps); }},
-      {"gmm_components",
-       [](O& o, py::handle v) { o.gmm.components = static_cast<int>(integer_option("gmm_components", v, 1, 256)); },
-       [](const O& o) { return py::cast(o.gmm.components); }},
-      {"seed",
-       [](O& o, py::handle v) {
-         o.seed = static_cast<std::uint64_t>(integer_option("seed", v, 0, std::numeric_limits<long long>::max()));
-       },
-       [](const O& o) { return py::cast(o.seed); }},
-      {"levels",
-       [](O& o, py::handle v) {
-         std::vector<std::size_t> levels;
-         for (const py::object& item : sequence_option("levels", v)) {
-           levels.push_back(static_cast<std::size_t>(integer_option("levels", item, 1, 1000000)));
-         }
-         if (levels.size() < 2) value_error("levels: need a coarse and at least one fine level, found " + std::to_string(levels.size()));
-         o.levels = std::move(levels);
-       },
-       [](const O& o) { return py::cast(o.levels); }},
-      {"descriptor_radii",
-       [](O& o, py::handle v) {
-         std::vector<float> radii;
-         if (is_number(v)) {
-           radii.push_back(static_cast<float>(real_option("descriptor_radii", v, 0.05, 100.0)));
-         } else {
-           for (const py::object& item : sequence_option("descriptor_radii", v)) {
-             radii.push_back(static_cast<float>(real_option("descriptor_radii", item, 0.05, 100.0)));
-           }
-         }
-         if (radii.empty()) value_error("descriptor_radii: expected at least one radius");
-         o.descriptor_radii = std::move(radii);
-       },
-       [](const O& o) { return py::cast(o.descriptor_radii); }},
-      {"detector_sigma_power",  // None: the model's
-       [](O& o, py::handle v) {
-         if (v.is_none()) {
-           o.detector_sigma_power.reset();
-         } else {
-           o.detector_sigma_power = static_cast<float>(real_option("detector_sigma_power", v, 0.01, 16.0));
-         }
-       },
-       [](const O& o) { return o.detector_sigma_power ? py::cast(*o.detector_sigma_power) : py::none(); }},
-      {"only_coarse", [](O& o, py::handle v) { o.fine.enabled = !bool_option("only_coarse", v); },
-       [](const O& o) { return py::cast(!o.fine.enabled); }},
-      {"use_gmm", [](O& o, py::handle v) { o.gmm.enabled = bool_option("use_gmm", v); },
-       [](const O& o) { return py::cast(o.gmm.enabled); }},
-      {"mask_ground", [](O& o, py::handle v) { o.gmm.mask_ground = bool_option("mask_ground", v); },
-       [](const O& o) { return py::cast(o.gmm.mask_ground); }},
-      {"ground_band_m",
-       [](O& o, py::handle v) { o.gmm.ground.band_m = static_cast<float>(real_option("ground_band_m", v, 0.0, 100.0)); },
-       [](const O& o) { return py::cast(o.gmm.ground.band_m); }},
-      {"use_consistency", [](O& o, py::handle v) { o.coarse.use_consistency = bool_option("use_consistency", v); },
-       [](const O& o) { return py::cast(o.coarse.use_consistency); }},
-      {"dense_refinement", [](O& o, py::handle v) { o.dense.enabled = bool_option("dense_refinement", v); },
-       [](const O& o) { return py::cast(o.dense.enabled); }},
-      {"coarse_cliques",
-       [](O& o, py::handle v) { o.coarse.cliques = static_cast<int>(integer_option("coarse_cliques", v, 1, 64)); },
-       [](const O& o) { return py::cast(o.coarse.cliques); }},
-      {"coarse_hypotheses",
-       [](O& o, py::handle v) { o.coarse.hypotheses = static_cast<int>(integer_option("coarse_hypotheses", v, 1, 64)); },
-       [](const O& o) { return py::cast(o.coarse.hypotheses); }},
-      {"coarse_support_gate_m",
-       [](O& o, py::handle v) { o.coarse.support_gate_m = real_option("coarse_support_gate_m", v, 0.01, 100.0); },
-       [](const O& o) { return py::cast(o.coarse.support_gate_m); }},
-      {"retry_coarse_k",
-       [](O& o, py::handle v) { o.coarse.retry_k = static_cast<int>(integer_option("retry_coarse_k", v, 0, 64)); },
-       [](const O& o) { return py::cast(o.coarse.retry_k); }},
-      {"min_consistent",
-       [](O& o, py::handle v) { o.coarse.min_consistent = static_cast<int>(integer_option("min_consistent", v, 1, 10000)); },
-       [](const O& o) { return py::cast(o.coarse.min_consistent); }},
-      {"icp_normal_radius",
-       [](O& o, py::handle v) {
-         o.dense.normals.neighbourhood.radius = static_cast<float>(real_option("icp_normal_radius", v, 0.05, 100.0));
-         o.dense.voxel_normals.radius = o.dense.normals.neighbourhood.radius;
-       },
-       [](const O& o) { return py::cast(o.dense.normals.neighbourhood.radius); }},
-      {"icp_normal_neighbours",
-       [](O& o, py::handle v) {
-         o.dense.normals.neighbourhood.max_neighbours =
-             static_cast<std::size_t>(integer_option("icp_normal_neighbours", v, 3, 4096));
-       },
-       [](const O& o) { return py::cast(o.dense.normals.neighbourhood.max_neighbours); }},
-      {"icp_normals",
-       [](O& o, py::handle v) {
-         const std::string method = choice_option("icp_normals", v, {"points", "voxels"});
-         o.dense.normal_method =
-             method == "voxels" ? eadreg::RefinementNormals::voxel_moments : eadreg::RefinementNormals::nearest_points;
-       },
-       [](const O& o) {
-         return py::cast(o.dense.normal_method == eadreg::RefinementNormals::voxel_moments ? "voxels" : "points");
-       }},
-      {"icp_normal_voxel",
-       [](O& o, py::handle v) { o.dense.voxel_normals.voxel = static_cast<float>(real_option("icp_normal_voxel", v, 0.05, 100.0)); },
-       [](const O& o) { return py::cast(o.dense.voxel_normals.voxel); }},
-      {"icp_normal_voxels",
-       [](O& o, py::handle v) {
-         o.dense.voxel_normals.neighbour_voxels = static_cast<std::size_t>(integer_option("icp_normal_voxels", v, 1, 4096));
-       },
-       [](const O& o) { return py::cast(o.dense.voxel_normals.neighbour_voxels); }},
-      {"icp_normal_min_spread",
-       [](O& o, py::handle v) {
-         o.dense.voxel_normals.min_spread_ratio = static_cast<float>(real_option("icp_normal_min_spread", v, 0.0, 1.0));
-       },
-       [](const O& o) { return py::cast(o.dense.voxel_normals.min_spread_ratio); }},
-      {"scale",  // "auto" or a fixed scene scale (PipelineOptions::input.scale)
-       [](O& o, py::handle v) {
-         if (py::isinstance<py::str>(v)) {
-           if (py::cast<std::string>(v) != "auto") value_error("scale: expected 'auto' or a number, found '" + py::cast<std::string>(v) + "'");
-           o.input.scale.automatic = true;
-         } else {
-           o.input.scale.automatic = false;
-           o.input.scale.fixed = real_option("scale", v, 1e-3, 1e3);
-         }
-       },
-       [](const O& o) { return o.input.scale.automatic ? py::cast("auto") : py::cast(o.input.scale.fixed); }},
-      {"min_scene_std_m",
-       [](O& o, py::handle v) { o.input.min_scene_std_m = real_option("min_scene_std_m", v, 0.0, 1000.0); },
-       [](const O& o) { return py::cast(o.input.min_scene_std_m); }},
-      {"max_tilt_deg",
-       [](O& o, py::handle v) { o.coarse.upright.max_tilt_deg = real_option("max_tilt_deg", v, 0.0, 180.0); },
-       [](const O& o) { return py::cast(o.coarse.upright.max_tilt_deg); }},
-      {"icp_target_points",
-       [](O& o, py::handle v) {
-         o.dense.max_target_points = static_cast<std::size_t>(integer_option("icp_target_points", v, 0, 1LL << 30));
-       },
-       [](const O& o) { return py::cast(o.dense.max_target_points); }},
+const std::map<std::string, OptionKeyword>& option_keywords() {
+  static const std::map<std::string, OptionKeyword> keywords = [] {
+    std::map<std::string, OptionKeyword> k;
+    for (const eadreg::OptionSpec& spec : eadreg::pipeline_option_table()) {
+      k[spec.keyword()] = {&spec, false};
+      for (const eadreg::OptionAlias& a : spec.python_aliases) k[a.name] = {&spec, a.inverted};
+    }
+    return k;
+  }();
+  return keywords;
+}
+
+/// A list option's items: a sequence (or, for real lists, one number).
+eadreg::OptionValue list_value(const std::string& name, py::handle value, const eadreg::OptionSpec& s) {
+  const bool integers = s.type == eadreg::OptionType::integer_list;
+  std::vector<long long> ints;
+  std::vector<double> reals;
+  const auto add = [&](py::handle item) {
+    if (integers) ints.push_back(integer_option(name, item, s.int_min, s.int_max));
+    else reals.push_back(real_option(name, item, s.real_min, s.real_max));
   };
-  return setters;
+  if (!integers && is_number(value)) {
+    add(value);
+  } else {
+    for (const py::object& item : sequence_option(name, value)) add(item);
+  }
+  const std::size_t n = integers ? ints.size() : reals.size();
+  if (n < s.min_items) {
+    value_error(name + ": expected at least " + std::to_string(s.min_items) + " values, found " + std::to_string(n));
+  }
+  return integers ? eadreg::OptionValue(std::move(ints)) : eadreg::OptionValue(std::move(reals));
+}
+
+/// `value` read as the option's type and checked against its range; errors name `name`, the keyword given.
+eadreg::OptionValue keyword_value(const std::string& name, py::handle value, const OptionKeyword& k) {
+  const eadreg::OptionSpec& s = *k.spec;
+  switch (s.type) {
+    case eadreg::OptionType::integer: return integer_option(name, value, s.int_min, s.int_max);
+    case eadreg::OptionType::real: return real_option(name, value, s.real_min, s.real_max);
+    case eadreg::OptionType::boolean: return bool_option(name, value) != k.inverted;
+    case eadreg::OptionType::choice: return choice_option(name, value, s.choices);
+    case eadreg::OptionType::integer_list:
+    case eadreg::OptionType::real_list: return list_value(name, value, s);
+    case eadreg::OptionType::optional_real:
+      if (value.is_none()) return std::monostate{};
+      return real_option(name, value, s.real_min, s.real_max);
+    case eadreg::OptionType::auto_or_real:
+      if (!py::isinstance<py::str>(value)) return real_option(name, value, s.real_min, s.real_max);
+      if (py::cast<std::string>(value) != "auto") value_error(name + ": expected 'auto' or a number, found '" + py::cast<std::string>(value) + "'");
+      return std::string("auto");
+  }
+  value_error(name + ": unknown option type");
+}
+
+/// An option's value as Python sees it; `inverted`: a boolean alias's negation.
+py::object python_value(const eadreg::OptionValue& v, bool inverted) {
+  if (const auto* b = std::get_if<bool>(&v)) return py::cast(*b != inverted);
+  return std::visit([](const auto& x) -> py::object {
+    if constexpr (std::is_same_v<std::decay_t<decltype(x)>, std::monostate>) {
+      return py::none();
+    } else {
+      return py::cast(x);
+    }
+  }, v);
 }
 
 std::string option_names() {
   std::string names;
-  for (const OptionSetter& s : option_setters()) names += (names.empty() ? "" : ", ") + std::string(s.name);
+  for (const auto& [name, k] : option_keywords()) names += (names.empty() ? "" : ", ") + name;
   return names;
 }
 
@@ -402,30 +331,49 @@ eadreg::PipelineOptions preset_options(const std::string& preset) {
 eadreg::PipelineOptions pipeline_options(const char* function, const std::string& preset, py::handle threads,
                                          const py::kwargs& options) {
   eadreg::PipelineOptions o = preset_options(preset);
-  o.threads = static_cast<int>(integer_option("threads", threads, 1, 256));
+  const OptionKeyword& threads_keyword = option_keywords().at("threads");
+  threads_keyword.spec->set(o, keyword_value("threads", threads, threads_keyword));
+  std::map<const eadreg::OptionSpec*, std::string> given;  // option -> the keyword that set it
   for (const auto& [key, value] : options) {
     const std::string name = py::str(key);
-    bool known = false;
-    for (const OptionSetter& s : option_setters()) {
-      if (name == s.name) {
-        s.set(o, value);
-        known = true;
-        break;
-      }
-    }
-    if (!known) {
+    const auto found = option_keywords().find(name);
+    if (found == option_keywords().end()) {
       throw py::type_error(std::string(function) + "() got an unexpected keyword argument '" + name +
                            "'; options are: " + option_names());
     }
+    const auto [it, first] = given.emplace(found->second.spec, name);
+    if (!first) value_error(it->second + " and " + name + " set the same option (" + found->second.spec->name + "); give one");
+    found->second.spec->set(o, keyword_value(name, value, found->second));
   }
   return o;
 }
 
+/// Every keyword align() takes, aliases included, with its value in `o`.
 py::dict options_dict(const eadreg::PipelineOptions& o) {
   py::dict d;
-  d["threads"] = o.threads;
-  for (const OptionSetter& s : option_setters()) d[s.name] = s.get(o);
+  for (const auto& [name, k] : option_keywords()) d[name.c_str()] = python_value(k.spec->get(o), k.inverted);
   return d;
+}
+
+/// The option table for Python: one dict per option.
+py::list option_table() {
+  py::list table;
+  for (const eadreg::OptionSpec& s : eadreg::pipeline_option_table()) {
+    py::list aliases;
+    for (const eadreg::OptionAlias& a : s.python_aliases) aliases.append(py::make_tuple(a.name, a.inverted));
+    py::dict entry;
+    entry["name"] = s.name;
+    entry["keyword"] = s.keyword();
+    entry["aliases"] = aliases;
+    entry["expected"] = eadreg::expected_text(s);
+    const bool integers = s.type == eadreg::OptionType::integer || s.type == eadreg::OptionType::integer_list;
+    const bool numeric = integers || (s.type != eadreg::OptionType::boolean && s.type != eadreg::OptionType::choice);
+    entry["min"] = !numeric ? py::none() : integers ? py::cast(s.int_min) : py::cast(s.real_min);
+    entry["max"] = !numeric ? py::none() : integers ? py::cast(s.int_max) : py::cast(s.real_max);
+    entry["help"] = s.help;
+    table.append(entry);
+  }
+  return table;
 }
 
 // ---------------------------------------------------------------- results
@@ -897,6 +845,10 @@ PYBIND11_MODULE(eadreg, m) {
       py::arg("preset") = "kitti", py::kw_only(), py::arg("threads") = 1,
       "The keyword options of align() with their values in a preset, after the given ones (checked as align()\n"
       "checks them) are applied: options('kitti', levels=[512, 512]) is what align(..., levels=[512, 512]) runs with.");
+  m.def("option_table", &option_table,
+        "Every pipeline option: its name (the C++ PipelineOptions member), keyword, aliases ((name, inverted)\n"
+        "pairs; inverted: the alias means the boolean's negation), what it takes, min and max (numbers; else None)\n"
+        "and a one-line help.");
 
   m.def(
       "read_points",

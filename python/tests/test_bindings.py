@@ -137,7 +137,8 @@ def check_option_reader():
         elif isinstance(value, int):
             scalars = [np.int64(value), np.int32(value), np.uint16(value)]
         elif isinstance(value, float):
-            scalars = [np.float64(value), np.float32(value), np.int64(round(value))]  # ints are numbers
+            scalars = [np.float64(value), np.float32(value)]
+            scalars += [np.int64(value)] if value == round(value) else []  # ints are numbers
         else:
             continue  # strings, lists (above), None
         for scalar in scalars:
@@ -170,6 +171,50 @@ def check_option_reader():
         make = value if callable(value) else lambda: value  # a generator's factory: a fresh one per call
         for call in (read_option, align_with_option):
             expect_raises(exception, lambda: call(name, make), name)
+
+
+# The keywords align() took before the option table named them; each must still be accepted.
+EARLIER_KEYWORDS = ["coarse_k", "fine_k", "sampling_steps", "gmm_components", "seed", "levels", "descriptor_radii",
+                    "detector_sigma_power", "only_coarse", "use_gmm", "mask_ground", "ground_band_m", "use_consistency",
+                    "dense_refinement", "coarse_cliques", "coarse_hypotheses", "coarse_support_gate_m", "retry_coarse_k",
+                    "min_consistent", "icp_normal_radius", "icp_normal_neighbours", "icp_normals", "icp_normal_voxel",
+                    "icp_normal_voxels", "icp_normal_min_spread", "scale", "min_scene_std_m", "max_tilt_deg",
+                    "icp_target_points"]
+
+
+def check_option_table():
+    """Every option of the table is a keyword (the C++ name with '_' for '.') and each alias another one for the
+    same member; out-of-range values are refused naming the keyword given; the earlier keywords all work."""
+    table = eadreg.option_table()
+    kitti = eadreg.options("kitti")
+    names = [e["keyword"] for e in table] + [a for e in table for a, _ in e["aliases"]]
+    assert len(names) == len(set(names)), "a keyword names two options"
+    assert set(names) == set(kitti), "options() does not list exactly the table's keywords"
+    for name in EARLIER_KEYWORDS:
+        assert name in kitti, "%s is no longer a keyword" % name
+    for entry in table:
+        keyword = entry["keyword"]
+        assert keyword == entry["name"].replace(".", "_"), entry
+        value = kitti[keyword]
+        low, high = entry["min"], entry["max"]
+        if isinstance(value, bool):
+            other = not value
+        elif entry["expected"].startswith(("an integer", "a number", "auto or")):
+            other = low if value != low else high
+        else:
+            continue  # lists and choices: check_option_reader and test_matches_cpp
+        if keyword == "threads":
+            continue  # align()'s own argument
+        got = eadreg.options("kitti", **{keyword: other})
+        assert math.isclose(got[keyword], other, rel_tol=1e-6), "%s=%r read back as %r" % (keyword, other, got[keyword])
+        for alias, inverted in entry["aliases"]:
+            assert got[alias] == (not got[keyword] if inverted else got[keyword]), "%s: alias %s reads %r" % (keyword, alias, got[alias])
+            via_alias = eadreg.options("kitti", **{alias: got[alias]})
+            assert via_alias[keyword] == got[keyword], "%s set through %s reads %r" % (keyword, alias, via_alias[keyword])
+        if not isinstance(value, bool):
+            bad = high + 1 if math.isfinite(high) else low - 1
+            expect_raises(ValueError, lambda: eadreg.options("kitti", **{keyword: bad}), keyword)
+    expect_raises(ValueError, lambda: eadreg.options("kitti", retry_coarse_k=4, coarse_retry_k=5), "set the same option")
 
 
 def test_matches_cpp(args):
@@ -717,7 +762,7 @@ def test_dask(args):
 def main():
     tests = {"matches_cpp": test_matches_cpp, "bad_inputs": test_bad_inputs, "threads": test_threads, "api": test_api,
              "frames": test_frames, "odometry": test_odometry, "dask": test_dask,
-             "option_reader": lambda args: check_option_reader()}
+             "option_reader": lambda args: (check_option_reader(), check_option_table())}
     parser = argparse.ArgumentParser()
     parser.add_argument("group", choices=sorted(tests))
     parser.add_argument("--data")
