@@ -300,6 +300,7 @@ def test_bad_inputs(args):
     expect_raises(ValueError, lambda: align(good, descriptor_radii=[float("nan")]), "descriptor_radii")
     expect_raises(TypeError, lambda: eadreg.align(good, good, model="model.eadw"))
     check_option_reader()
+    check_option_table()
 
     # Files: FileError (an OSError) when unreadable, FormatError (a ValueError) when malformed.
     with tempfile.TemporaryDirectory() as tmp:

@@ -27,36 +27,35 @@ inline OptionSpec spec(std::string name, OptionType type, std::string help) {
   return s;
 }
 
-template <class Member>
-OptionSpec integer(std::string name, Member member, long long lo, long long hi, std::string help) {
-  OptionSpec s = spec(std::move(name), OptionType::integer, std::move(help));
-  s.int_min = lo, s.int_max = hi;
+/// A member stored in the OptionValue as `Stored` (long long, double or bool).
+template <class Stored, class Member>
+OptionSpec scalar(std::string name, OptionType type, Member member, std::string help) {
+  OptionSpec s = spec(std::move(name), type, std::move(help));
   s.set = [member](PipelineOptions& o, const OptionValue& v) {
     auto& m = member(o);
-    m = static_cast<std::decay_t<decltype(m)>>(std::get<long long>(v));
+    m = static_cast<std::decay_t<decltype(m)>>(std::get<Stored>(v));
   };
-  s.get = [member](const PipelineOptions& o) -> OptionValue { return static_cast<long long>(member(o)); };
+  s.get = [member](const PipelineOptions& o) -> OptionValue { return static_cast<Stored>(member(o)); };
+  return s;
+}
+
+template <class Member>
+OptionSpec integer(std::string name, Member member, long long lo, long long hi, std::string help) {
+  OptionSpec s = scalar<long long>(std::move(name), OptionType::integer, member, std::move(help));
+  s.int_min = lo, s.int_max = hi;
   return s;
 }
 
 template <class Member>
 OptionSpec real(std::string name, Member member, double lo, double hi, std::string help) {
-  OptionSpec s = spec(std::move(name), OptionType::real, std::move(help));
+  OptionSpec s = scalar<double>(std::move(name), OptionType::real, member, std::move(help));
   s.real_min = lo, s.real_max = hi;
-  s.set = [member](PipelineOptions& o, const OptionValue& v) {
-    auto& m = member(o);
-    m = static_cast<std::decay_t<decltype(m)>>(std::get<double>(v));
-  };
-  s.get = [member](const PipelineOptions& o) -> OptionValue { return static_cast<double>(member(o)); };
   return s;
 }
 
 template <class Member>
 OptionSpec boolean(std::string name, Member member, std::string help) {
-  OptionSpec s = spec(std::move(name), OptionType::boolean, std::move(help));
-  s.set = [member](PipelineOptions& o, const OptionValue& v) { member(o) = std::get<bool>(v); };
-  s.get = [member](const PipelineOptions& o) -> OptionValue { return static_cast<bool>(member(o)); };
-  return s;
+  return scalar<bool>(std::move(name), OptionType::boolean, member, std::move(help));
 }
 
 /// An enum member named by texts: `values` pairs each text with its enumerator.
@@ -247,19 +246,16 @@ inline void add_dense_options(std::vector<OptionSpec>& t) {
 /// The superpoint verifier's thresholds (the final check without the dense refinement).
 inline void add_superpoint_check_options(std::vector<OptionSpec>& t) {
   using namespace option_builders;
-  const char* calibrated = "; negative: the model's calibration";
-  t.push_back(real(EADREG_OPTION_MEMBER(superpoint_check.min_fine_confidence), -1.0, 1.0,
-                   std::string("least mean confidence of the last fine step") + calibrated)
-                  .cli("verify-confidence"));
-  t.push_back(real(EADREG_OPTION_MEMBER(superpoint_check.min_inlier_ratio), -1.0, 1.0,
-                   std::string("least share of inlier superpoints") + calibrated)
-                  .cli("verify-inliers"));
-  t.push_back(real(EADREG_OPTION_MEMBER(superpoint_check.min_structure_ratio), -1.0, 1.0,
-                   std::string("least share of inliers off the ground") + calibrated)
-                  .cli("verify-structure"));
-  t.push_back(real(EADREG_OPTION_MEMBER(superpoint_check.min_weak_direction), -1.0, 1.0,
-                   std::string("least share of inliers facing the weakest direction") + calibrated)
-                  .cli("verify-weak"));
+  const auto threshold = [&t](std::string name, auto member, const char* what, const char* alias) {
+    t.push_back(real(std::move(name), member, -1.0, 1.0, std::string(what) + "; negative: the model's calibration").cli(alias));
+  };
+  threshold(EADREG_OPTION_MEMBER(superpoint_check.min_fine_confidence), "least mean confidence of the last fine step",
+            "verify-confidence");
+  threshold(EADREG_OPTION_MEMBER(superpoint_check.min_inlier_ratio), "least share of inlier superpoints", "verify-inliers");
+  threshold(EADREG_OPTION_MEMBER(superpoint_check.min_structure_ratio), "least share of inliers off the ground",
+            "verify-structure");
+  threshold(EADREG_OPTION_MEMBER(superpoint_check.min_weak_direction), "least share of inliers facing the weakest direction",
+            "verify-weak");
 }
 
 }  // namespace detail
