@@ -119,7 +119,7 @@ TEST_CASE("option table: out-of-range values are refused naming the option", "[o
   CHECK_THROWS_WITH(from_cli({"--fine.state", "half"}), Catch::Contains("expected real, zero or noise"));
 }
 
-TEST_CASE("option table: the CLI's short names are all still flags", "[options]") {
+TEST_CASE("option table: the CLI's short names are all flags", "[options]") {
   const std::set<std::string> valued{"threads", "K", "fine-K", "steps", "clusters", "seed", "levels", "radius",
                                      "detector-sigma-power", "ground-band", "cliques", "hypotheses", "support-gate",
                                      "icp-normal-radius", "icp-normal-neighbours", "icp-normals", "icp-normal-voxel",

@@ -173,8 +173,8 @@ def check_option_reader():
             expect_raises(exception, lambda: call(name, make), name)
 
 
-# The keywords align() took before the option table named them; each must still be accepted.
-EARLIER_KEYWORDS = ["coarse_k", "fine_k", "sampling_steps", "gmm_components", "seed", "levels", "descriptor_radii",
+# The flat keywords scripts use (derived names and aliases); each must be accepted.
+FLAT_KEYWORDS = ["coarse_k", "fine_k", "sampling_steps", "gmm_components", "seed", "levels", "descriptor_radii",
                     "detector_sigma_power", "only_coarse", "use_gmm", "mask_ground", "ground_band_m", "use_consistency",
                     "dense_refinement", "coarse_cliques", "coarse_hypotheses", "coarse_support_gate_m", "retry_coarse_k",
                     "min_consistent", "icp_normal_radius", "icp_normal_neighbours", "icp_normals", "icp_normal_voxel",
@@ -184,14 +184,14 @@ EARLIER_KEYWORDS = ["coarse_k", "fine_k", "sampling_steps", "gmm_components", "s
 
 def check_option_table():
     """Every option of the table is a keyword (the C++ name with '_' for '.') and each alias another one for the
-    same member; out-of-range values are refused naming the keyword given; the earlier keywords all work."""
+    same member; out-of-range values are refused naming the keyword given; the flat keywords all work."""
     table = eadreg.option_table()
     kitti = eadreg.options("kitti")
     names = [e["keyword"] for e in table] + [a for e in table for a, _ in e["aliases"]]
     assert len(names) == len(set(names)), "a keyword names two options"
     assert set(names) == set(kitti), "options() does not list exactly the table's keywords"
-    for name in EARLIER_KEYWORDS:
-        assert name in kitti, "%s is no longer a keyword" % name
+    for name in FLAT_KEYWORDS:
+        assert name in kitti, "%s is not a keyword" % name
     for entry in table:
         keyword = entry["keyword"]
         assert keyword == entry["name"].replace(".", "_"), entry
