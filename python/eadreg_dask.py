@@ -24,7 +24,7 @@ PLUGIN_NAME = "eadreg-model"
 # The per-pair fields of `eadreg eval --json` taken from the RegistrationResult, in its order.
 RESULT_FIELDS_BEFORE_COARSE = ("coarse_k", "coarse_hypothesis")
 RESULT_FIELDS_AFTER_COARSE = ("fine_confidence", "inlier_ratio", "structure_ratio", "target_structure_share",
-                              "weak_direction_support", "symmetry_margin", "mirror_gain", "dense_iterations",
+                              "weak_direction_support", "symmetry_margin", "collapse_ratio", "mirror_gain", "dense_iterations",
                               "dense_converged", "scale")
 
 
