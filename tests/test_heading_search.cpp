@@ -93,3 +93,59 @@ TEST_CASE("heading: bad profile options throw eadreg::invalid_argument", "[headi
   CHECK_THROWS_AS(eadreg::yaw_agreement(eadreg::YawProfile::Zero(20, 60), eadreg::YawProfile::Zero(20, 30)),
                   eadreg::invalid_argument);
 }
+
+namespace {
+
+// A result at `yaw` degrees with the given status and supports.
+eadreg::RegistrationResult trial(double yaw, eadreg::Status status, double structure, double weak_direction) {
+  eadreg::RegistrationResult r;
+  r.T_target_source = eadreg::heading_turn(yaw * kPi / 180.0);
+  r.status = status;
+  r.structure_ratio = structure;
+  r.weak_direction_support = weak_direction;
+  return r;
+}
+
+// best_heading over `trials`, as if found at `headings` (radians; by default
+// turned ones, so that only support settles an answer).
+eadreg::RegistrationResult best_of_trials(const std::vector<eadreg::RegistrationResult>& trials, int* calls,
+                                          std::vector<double> headings = {}) {
+  if (headings.empty()) headings.assign(trials.size(), 1.0);
+  return eadreg::best_heading(headings, eadreg::HeadingSearchOptions{}, [&](double, int i) {
+    ++*calls;
+    return trials[static_cast<std::size_t>(i)];
+  });
+}
+
+}  // namespace
+
+TEST_CASE("heading: answers of different headings are compared by their support", "[heading]") {
+  using eadreg::Status;
+  int calls = 0;
+  // A settled ok answer ends the search; so does any ok answer of the source as given.
+  CHECK(best_of_trials({trial(0, Status::ok, 0.3, 0.6), trial(180, Status::ok, 0.3, 0.6)}, &calls).ok());
+  CHECK(calls == 1);
+  calls = 0;
+  CHECK(best_of_trials({trial(0, Status::ok, 0.1, 0.1), trial(180, Status::ok, 0.3, 0.6)}, &calls, {0.0, 3.14}).ok());
+  CHECK(calls == 1);
+  // A thin ok answer (a street seen the wrong way round) loses to a far better supported one.
+  calls = 0;
+  const eadreg::RegistrationResult right =
+      best_of_trials({trial(36, Status::ok, 0.064, 0.15), trial(-138, Status::ok, 0.26, 0.61)}, &calls);
+  CHECK(calls == 2);
+  CHECK(right.ok());
+  CHECK(right.structure_ratio == 0.26);
+  // An ok answer that a failed one of another heading comes close to: a room alike both ways.
+  calls = 0;
+  const eadreg::RegistrationResult room =
+      best_of_trials({trial(0, Status::low_confidence, 0.47, 0.03), trial(180, Status::ok, 0.53, 0.07)}, &calls);
+  CHECK(room.status == Status::ambiguous);
+  CHECK(room.message.find("another heading") != std::string::npos);
+  // The same answer found from two headings is not ambiguous.
+  calls = 0;
+  CHECK(best_of_trials({trial(0, Status::low_confidence, 0.47, 0.03), trial(2, Status::ok, 0.5, 0.1)}, &calls).ok());
+  // No ok answer: the best failed one.
+  calls = 0;
+  CHECK(best_of_trials({trial(0, Status::low_confidence, 0.1, 0.0), trial(90, Status::low_confidence, 0.2, 0.0)}, &calls)
+            .structure_ratio == 0.2);
+}

@@ -7,7 +7,8 @@
 // relative to the target is estimated from the two scans' yaw profiles
 // (features/yaw_profile.hpp); the source is turned by it, described again,
 // registered, and the answer turned back. Headings are tried in order until
-// one passes the final check (docs/pipeline.md).
+// one passes the final check with support to spare; answers of different
+// headings about as well supported are ambiguous (docs/pipeline.md).
 #include <algorithm>
 #include <cmath>
 #include <vector>
@@ -15,9 +16,11 @@
 #include <Eigen/Geometry>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/metrics.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/features/yaw_profile.hpp"
 #include "eadreg/pipeline/describe.hpp"
+#include "eadreg/pipeline/final_check.hpp"
 #include "eadreg/pipeline/frame.hpp"
 #include "eadreg/pipeline/options.hpp"
 #include "eadreg/pipeline/preprocess.hpp"
@@ -85,6 +88,45 @@ CloudFeatures turned_source(const CloudFeatures& src, double yaw, const Detector
   f.dense = f.dense_tree->points();
   describe_levels(f, detector, descriptor, options);
   return f;
+}
+
+/// `answer_for(heading, index)` for each heading in turn, until an answer
+/// is ok and settled: of the source as given (heading 0, what the learned
+/// stages were trained on), or with a weak-direction support of at least
+/// settled_weak_direction_support. The winner is the ok answer with the
+/// most structure support, else the best() failed one. An ok winner that
+/// another heading's different answer (10 degrees or 1 m apart) comes within
+/// min_structure_gain of, in structure support, is `ambiguous`: a scene that
+/// looks alike from two directions.
+template <class AnswerFor>
+RegistrationResult best_heading(const std::vector<double>& headings, const HeadingSearchOptions& o, AnswerFor&& answer_for) {
+  std::vector<RegistrationResult> trials;
+  std::size_t winner = 0;
+  for (std::size_t i = 0; i < headings.size(); ++i) {
+    trials.push_back(answer_for(headings[i], static_cast<int>(i)));
+    const RegistrationResult& trial = trials.back();
+    const RegistrationResult& best = trials[winner];
+    const bool wins = best.ok() ? trial.ok() && trial.structure_ratio > best.structure_ratio : better(trial, best);
+    if (i > 0 && wins) winner = i;
+    const bool settled = headings[winner] == 0.0 || trials[winner].weak_direction_support >= o.settled_weak_direction_support;
+    if (trials[winner].ok() && settled) break;
+  }
+  RegistrationResult best = std::move(trials[winner]);
+  if (!best.ok()) return best;
+  for (std::size_t i = 0; i < trials.size(); ++i) {
+    const RegistrationResult& other = trials[i];
+    if (i == winner || other.status == Status::too_few_points) continue;
+    const bool apart = relative_rotation_error_deg(other.T_target_source, best.T_target_source) > 10.0 ||
+                       relative_translation_error_m(other.T_target_source, best.T_target_source) > 1.0;
+    if (apart && o.min_structure_gain * other.structure_ratio > best.structure_ratio) {
+      best.status = Status::ambiguous;
+      best.message = "ambiguous: the source turned by another heading gives another answer about as well supported off "
+                     "the ground (" + std::to_string(100.0 * other.structure_ratio) + "% of the points against " +
+                     std::to_string(100.0 * best.structure_ratio) + "%): a scene that looks alike from two directions?";
+      break;
+    }
+  }
+  return best;
 }
 
 /// A result for the source turned by `yaw`, for the source as given.

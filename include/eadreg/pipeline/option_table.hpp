@@ -162,6 +162,23 @@ inline void add_general_options(std::vector<OptionSpec>& t) {
   t.push_back(scene_scale().cli("scale").python("scale"));
 }
 
+inline void add_heading_options(std::vector<OptionSpec>& t) {
+  using namespace option_builders;
+  t.push_back(boolean(EADREG_OPTION_MEMBER(heading.enabled),
+                      "turn the source towards the target before the global stages (false: as given)"));
+  t.push_back(integer(EADREG_OPTION_MEMBER(heading.estimated_headings), 1, 36,
+                      "estimated headings tried, best agreeing first"));
+  t.push_back(boolean(EADREG_OPTION_MEMBER(heading.then_as_given), "then the source as given"));
+  t.push_back(real(EADREG_OPTION_MEMBER(heading.as_given_within_deg), 0.0, 180.0,
+                   "an estimated heading within this of 0 is taken as 0 (degrees)"));
+  t.push_back(real(EADREG_OPTION_MEMBER(heading.min_separation_deg), 0.0, 180.0,
+                   "headings closer than this to one tried are not tried (degrees)"));
+  t.push_back(real(EADREG_OPTION_MEMBER(heading.settled_weak_direction_support), 0.0, 1.0,
+                   "an ok answer with this weak-direction support ends the search"));
+  t.push_back(real(EADREG_OPTION_MEMBER(heading.min_structure_gain), 1.0, 100.0,
+                   "an ok answer needs this times another heading's answer's structure support"));
+}
+
 inline void add_gmm_options(std::vector<OptionSpec>& t) {
   using namespace option_builders;
   t.push_back(boolean(EADREG_OPTION_MEMBER(gmm.enabled), "the GMM stage (false: the paper's w/o GMM)")
@@ -265,6 +282,7 @@ inline const std::vector<OptionSpec>& pipeline_option_table() {
   static const std::vector<OptionSpec> table = [] {
     std::vector<OptionSpec> t;
     detail::add_general_options(t);
+    detail::add_heading_options(t);
     detail::add_gmm_options(t);
     detail::add_coarse_options(t);
     detail::add_fine_options(t);

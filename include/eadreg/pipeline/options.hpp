@@ -67,6 +67,14 @@ struct HeadingSearchOptions {
   bool then_as_given = true;
   double as_given_within_deg = 30.0;
   double min_separation_deg = 30.0;  ///< headings closer than this to one tried are not tried
+  /// An ok answer of a turned source ends the search when its
+  /// weak-direction support reaches this (the collapse check's gate); a
+  /// thinner one is compared with the answers of the headings left. An ok
+  /// answer of the source as given always ends it.
+  double settled_weak_direction_support = 0.3;
+  /// An ok answer needs this times the structure support of any other
+  /// heading's different answer; else it is ambiguous.
+  double min_structure_gain = 1.5;
   YawProfileOptions profile{};       ///< in the clouds' units (after the scene scale)
 };
 
