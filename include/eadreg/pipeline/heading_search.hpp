@@ -64,6 +64,15 @@ inline std::vector<double> source_headings(const Points3f& source, const Points3
   return headings;
 }
 
+/// The heading options as the search applies them: without the dense
+/// refinement every ok answer is settled (the superpoint verifier's
+/// weak-direction share is another measure than the dense verifier's).
+inline HeadingSearchOptions applied_heading_options(const PipelineOptions& options) {
+  HeadingSearchOptions heading = options.heading;
+  if (!options.dense.enabled) heading.settled_weak_direction_support = 0.0;
+  return heading;
+}
+
 /// R_z(yaw) as a transform.
 inline Transform heading_turn(double yaw) {
   Transform T = Transform::Identity();

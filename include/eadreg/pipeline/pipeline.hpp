@@ -257,7 +257,7 @@ class Pipeline {
     // The source turned towards the target (pipeline/heading_search.hpp).
     std::vector<double> headings;
     { const StageTimer timer(times.heading_ms); headings = source_headings(src.dense, tgt.dense, options.heading); }
-    RegistrationResult best = best_heading(headings, options.heading, [&](double yaw, int) {
+    RegistrationResult best = best_heading(headings, applied_heading_options(options), [&](double yaw, int) {
       if (yaw == 0.0) return global_answer(r, src, tgt, times);
       CloudFeatures turned;
       { const StageTimer timer(times.heading_ms); turned = turned_source(src, yaw, detector, descriptor, options); }
