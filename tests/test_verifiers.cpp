@@ -9,8 +9,10 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <string>
 #include <vector>
 
+#include <eadreg/eadreg.hpp>
 #include <eadreg/features/degeneracy.hpp>
 #include <eadreg/features/normals.hpp>
 #include <eadreg/sampling/voxel_grid.hpp>
@@ -18,6 +20,8 @@
 #include <eadreg/solver/dense_verifier.hpp>
 #include <eadreg/solver/superpoint_verifier.hpp>
 #include <eadreg/solver/upright_prior.hpp>
+
+#include "indoor_walk.hpp"
 
 namespace {
 
@@ -293,4 +297,23 @@ TEST_CASE("weak axis check: bad options and inputs are rejected", "[verifier][we
   eadreg::DenseVerifier verifier;
   verifier.options.weak_axis.refine_iterations = 0;
   CHECK_THROWS_AS(verifier.validate(), eadreg::invalid_argument);
+}
+
+TEST_CASE("paper preset: an answer in a room is never ok without the dense refinement", "[robustness][indoor]") {
+  // Without the dense refinement a room's answer is only as accurate as the
+  // fine superpoints (~0.8 m on simulated rooms, beyond the indoor 0.3 m).
+  eadreg::AlignOptions options;
+  options.model = eadreg::Model::load(std::string(EADREG_SOURCE_DIR) + "/models/eadreg.eadw");
+  options.pipeline = eadreg::presets::paper();
+  const eadreg::sim::ScanPair pair =
+      eadreg::sim::make_pair(eadreg_test::indoor_handheld(9403, eadreg::sim::SensorKind::vlp16), 0, 5);
+  const eadreg::RegistrationResult r = eadreg::align(pair.source.xyz, pair.target.xyz, options);
+  CAPTURE(eadreg::to_string(r.status), r.message, r.scale);
+  REQUIRE(r.scale < 1.0);
+  CHECK(r.status == eadreg::Status::low_confidence);
+  CHECK(r.message.find("use the default preset") != std::string::npos);
+  options.pipeline.superpoint_check.min_scene_scale = 0.0;  // the rule off: the verifier alone
+  const eadreg::RegistrationResult unchecked = eadreg::align(pair.source.xyz, pair.target.xyz, options);
+  CAPTURE(eadreg::to_string(unchecked.status), unchecked.message);
+  CHECK(unchecked.message.find("use the default preset") == std::string::npos);
 }

@@ -145,6 +145,12 @@ inline void superpoint_check(RegistrationResult& r, const CloudFeatures& src, co
   r.weak_direction_support = check.weak_direction;
   r.status = check.ok ? Status::ok : Status::low_confidence;
   r.message = check.message;
+  if (r.ok() && tgt.scale < options.superpoint_check.min_scene_scale) {
+    r.status = Status::low_confidence;
+    r.message = "a scene at scale " + std::to_string(tgt.scale) +
+                " (a room): without the dense refinement the answer is only as accurate as the fine superpoints "
+                "(about 0.8 m in a room); use the default preset";
+  }
 }
 
 /// Without the weak-axis check (no dense refinement, or the check off), an

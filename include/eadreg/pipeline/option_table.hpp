@@ -273,6 +273,8 @@ inline void add_superpoint_check_options(std::vector<OptionSpec>& t) {
             "verify-structure");
   threshold(EADREG_OPTION_MEMBER(superpoint_check.min_weak_direction), "least share of inliers facing the weakest direction",
             "verify-weak");
+  t.push_back(real(EADREG_OPTION_MEMBER(superpoint_check.min_scene_scale), 0.0, 1.0,
+                   "answers of scenes at a smaller scale (rooms) are not ok; 0: keep them"));
 }
 
 }  // namespace detail

@@ -22,6 +22,10 @@ struct SuperpointVerifierOptions {
   double min_inlier_ratio = -1.0;
   double min_structure_ratio = -1.0;  ///< inliers on target surfaces off the ground (|n_z| < 0.7)
   double min_weak_direction = -1.0;   ///< inliers on target surfaces facing the least constrained direction
+  /// Answers of scenes the scale rule shrank below this scale (rooms, s < 1)
+  /// are not ok: without the dense refinement they are only as accurate as
+  /// the fine superpoints, ~0.8 m in a room (docs/result.md); 0 keeps them.
+  double min_scene_scale = 1.0;
   static constexpr double fallback_fine_confidence = 0.3;
   static constexpr double fallback_inlier_ratio = 0.3;
   static constexpr double fallback_structure_ratio = 0.06;
