@@ -18,6 +18,7 @@
 #include <Eigen/Core>
 
 #include "eadreg/core/error.hpp"
+#include "eadreg/core/transform.hpp"
 #include "eadreg/core/types.hpp"
 
 namespace eadreg {
@@ -50,7 +51,7 @@ inline YawProfile yaw_profile(const Points3f& cloud, const YawProfileOptions& o)
   const auto quantile = heights.begin() + static_cast<std::ptrdiff_t>(o.ground_quantile * static_cast<double>(heights.size() - 1));
   std::nth_element(heights.begin(), quantile, heights.end());
   const float ground = *quantile;
-  constexpr double two_pi = 6.283185307179586;
+  constexpr double two_pi = 2.0 * detail::kPi;
   for (Eigen::Index i = 0; i < cloud.cols(); ++i) {
     const double range = std::hypot(cloud(0, i), cloud(1, i));
     if (range >= o.max_range_m) continue;

@@ -17,6 +17,7 @@
 
 #include "eadreg/core/error.hpp"
 #include "eadreg/core/metrics.hpp"
+#include "eadreg/core/transform.hpp"
 #include "eadreg/core/types.hpp"
 #include "eadreg/features/yaw_profile.hpp"
 #include "eadreg/pipeline/describe.hpp"
@@ -46,17 +47,17 @@ inline std::vector<double> source_headings(const Points3f& source, const Points3
     }
   }
   std::sort(peaks.begin(), peaks.end());
-  constexpr double pi = 3.14159265358979323846;
+  constexpr double pi = detail::kPi;
   const auto separated = [&](const std::vector<double>& list, double yaw) {
     return std::none_of(list.begin(), list.end(), [&](double y) {
-      return std::abs(std::remainder(y - yaw, 2.0 * pi)) < o.min_separation_deg * pi / 180.0;
+      return std::abs(std::remainder(y - yaw, 2.0 * pi)) < detail::degrees_to_radians(o.min_separation_deg);
     });
   };
   std::vector<double> headings;
   for (const auto& peak : peaks) {
     if (static_cast<int>(headings.size()) >= o.estimated_headings) break;
     double yaw = std::remainder(2.0 * pi * peak.second / sectors, 2.0 * pi);
-    if (std::abs(yaw) <= o.as_given_within_deg * pi / 180.0) yaw = 0.0;
+    if (std::abs(yaw) <= detail::degrees_to_radians(o.as_given_within_deg)) yaw = 0.0;
     if (separated(headings, yaw)) headings.push_back(yaw);
   }
   if (o.then_as_given && separated(headings, 0.0)) headings.push_back(0.0);
