@@ -244,10 +244,7 @@ class Pipeline {
     RegistrationResult r;
     if (!accept_inputs(r, src, tgt, options.input)) return finish(r, start);
     if (guess && answer_from_prior(r, source_frame, target_frame, *guess)) return finish(r, start);
-    ensure_levels(source_frame);
-    ensure_levels(target_frame);
-    r.stage_times.push_back({"detector", src.detector_ms + tgt.detector_ms});
-    r.stage_times.push_back({"descriptor", src.descriptor_ms + tgt.descriptor_ms});
+    ensure_levels(target_frame);  // the source's only when it is tried as given
     StageTimes times;
     if (options.dense.enabled) {
       // Once per target frame: every coarse answer tried refines against the same target.
@@ -258,11 +255,16 @@ class Pipeline {
     std::vector<double> headings;
     { const StageTimer timer(times.heading_ms); headings = source_headings(src.dense, tgt.dense, options.heading); }
     RegistrationResult best = best_heading(headings, applied_heading_options(options), [&](double yaw, int) {
-      if (yaw == 0.0) return global_answer(r, src, tgt, times);
+      if (yaw == 0.0) {
+        ensure_levels(source_frame);
+        return global_answer(r, src, tgt, times);
+      }
       CloudFeatures turned;
       { const StageTimer timer(times.heading_ms); turned = turned_source(src, yaw, detector, descriptor, options); }
       return turned_back(global_answer(r, turned, tgt, times), yaw);
     });
+    best.stage_times.push_back({"detector", src.detector_ms + tgt.detector_ms});
+    best.stage_times.push_back({"descriptor", src.descriptor_ms + tgt.descriptor_ms});
     times.append_to(best.stage_times, options.dense.enabled);
     flag_unchecked_weak_normals(best, src, tgt, options);
     return finish(best, start);
